@@ -1,0 +1,419 @@
+"""The contract between scenarios and methods: Objective, Level, Stack, Command, Method.
+
+Notation follows Simetti et al. (2014), section 3.3. The system velocity vector is
+
+    y = [qdot (n_arm); v (n_vehicle)]                                   (paper, eq. 14)
+
+with ``qdot`` the arm joint rates [rad/s] and ``v`` the vehicle body twist in the vehicle
+frame [m/s, rad/s], restricted to the actuated components (4-DOF vehicle: surge, sway,
+heave, yaw; 6-DOF: surge, sway, heave, roll, pitch, yaw).
+
+An :class:`Objective` says what a control objective *is* (its value, Jacobian, bound, band
+and gain), never how a method treats it. Each method derives its own formulation
+(activation functions, interior points, rate constraints, ...). Validation of shapes and
+finiteness lives here, once: scenarios build valid objects or fail loudly, and methods can
+trust what they receive.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+Kind = Literal["equality", "lower", "upper"]
+KINDS: tuple[str, ...] = ("equality", "lower", "upper")
+
+
+class ContractError(ValueError):
+    """A Stack, Level, Objective or Command that breaks the contract (shape, NaN, kind)."""
+
+
+def _as_vector(x: Any, name: str, what: str) -> Array:
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1:
+        raise ContractError(f"{what} {name!r}: expected a 1-D array, got shape {a.shape}")
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Objective:
+    """One control objective of the paper (section 3.2), as seen at one control tick.
+
+    Attributes:
+        name: stable identifier, e.g. ``"manipulability"`` or ``"joint_limit_q4_upper"``.
+        kind: ``"equality"`` (drive ``value`` to ``bound``, or to zero for zeroed vectors),
+            ``"lower"`` (keep ``value >= bound``) or ``"upper"`` (keep ``value <= bound``).
+            A two-sided objective is two objectives, as in the paper (eq. 16).
+        value: (m,) array. For scalar objectives (m = 1) the error sigma of eq. (12) in the
+            objective's unit; for zeroed vector equalities (eq. 43) the error vector s
+            (m = 3 for the end-effector position [m] and attitude [rad] errors,
+            m = n_vehicle for the vehicle-motion objective of eq. 45).
+        jacobian: (m, n) array with ``d(value)/dt = jacobian @ y``: ``n^T H`` (eq. 15) for
+            scalars, ``H`` (eq. 14) for zeroed vectors; n = n_arm + n_vehicle.
+        bound: the hard bound of an inequality, or the target of a scalar equality
+            (``sigma^o`` of eq. 16); 0 for zeroed vectors. In ``value``'s unit.
+        band: width of the activation band [value's unit], > 0 for inequalities: a lower
+            objective starts to come into force below ``bound + band``, an upper one above
+            ``bound - band`` (the paper's manipulability: bound 0.05, band 0.03). 0 for
+            equalities.
+        gain: gamma of the reference rate (eq. 16, 18) [1/s], >= 0.
+        unit: unit of ``value`` (for reports), e.g. ``"rad"``, ``"m"``, ``"1"``.
+    """
+
+    name: str
+    kind: str
+    value: Array
+    jacobian: Array
+    bound: float = 0.0
+    band: float = 0.0
+    gain: float = 1.0
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ContractError(
+                f"objective {self.name!r}: kind {self.kind!r} is not one of {list(KINDS)}"
+            )
+        value = _as_vector(self.value, self.name, "objective")
+        jac = np.asarray(self.jacobian, dtype=float)
+        if jac.ndim == 1:
+            jac = jac.reshape(1, -1)
+        if jac.ndim != 2 or jac.shape[0] != value.shape[0]:
+            raise ContractError(
+                f"objective {self.name!r}: jacobian shape {jac.shape} does not match "
+                f"value shape {value.shape} (expected ({value.shape[0]}, n))"
+            )
+        object.__setattr__(self, "value", value)
+        object.__setattr__(self, "jacobian", jac)
+        for attr in ("bound", "band", "gain"):
+            x = float(getattr(self, attr))
+            if not math.isfinite(x):
+                raise ContractError(f"objective {self.name!r}: {attr} is not finite ({x})")
+            object.__setattr__(self, attr, x)
+        if self.kind != "equality" and self.band <= 0.0:
+            raise ContractError(
+                f"objective {self.name!r}: an inequality needs a band > 0, got {self.band}"
+            )
+        if self.kind != "equality" and value.shape[0] != 1:
+            raise ContractError(
+                f"objective {self.name!r}: inequalities are scalar (paper, section 3.1), "
+                f"got {value.shape[0]} rows"
+            )
+        if self.gain < 0.0 or self.band < 0.0:
+            raise ContractError(f"objective {self.name!r}: gain and band must be >= 0")
+
+    @property
+    def m(self) -> int:
+        """Number of rows."""
+        return int(self.value.shape[0])
+
+    @property
+    def is_inequality(self) -> bool:
+        return self.kind != "equality"
+
+    @property
+    def activation_start(self) -> float:
+        """Value at which an inequality starts to come into force (bound +- band)."""
+        if self.kind == "lower":
+            return self.bound + self.band
+        if self.kind == "upper":
+            return self.bound - self.band
+        return self.bound
+
+    def violation(self) -> float:
+        """How far the value is past its hard bound [value's unit], 0 when satisfied.
+
+        Equalities report the norm of their error relative to the target.
+        """
+        if self.kind == "lower":
+            return max(0.0, self.bound - float(self.value[0]))
+        if self.kind == "upper":
+            return max(0.0, float(self.value[0]) - self.bound)
+        return float(np.linalg.norm(self.value - self.bound))
+
+
+@dataclass(frozen=True, eq=False)
+class Level:
+    """One priority level: one or more objectives of equal priority.
+
+    The paper gives every inequality its own level except the joint limits, whose rows
+    (one per joint and end) are mutually decoupled and share one level (section 8).
+
+    Attributes:
+        name: level identifier, e.g. ``"joint_limits"``.
+        objectives: the objectives of the level, in row order.
+    """
+
+    name: str
+    objectives: tuple[Objective, ...]
+
+    def __post_init__(self) -> None:
+        objs = tuple(self.objectives)
+        if not objs:
+            raise ContractError(f"level {self.name!r} has no objectives")
+        for o in objs:
+            if not isinstance(o, Objective):
+                raise ContractError(f"level {self.name!r}: {o!r} is not an Objective")
+        object.__setattr__(self, "objectives", objs)
+
+    @property
+    def m(self) -> int:
+        """Number of rows of the level."""
+        return sum(o.m for o in self.objectives)
+
+    @property
+    def jacobian(self) -> Array:
+        """(m, n) stacked Jacobian of the level's objectives."""
+        if len(self.objectives) == 1:
+            return self.objectives[0].jacobian
+        return np.vstack([o.jacobian for o in self.objectives])
+
+    @property
+    def value(self) -> Array:
+        """(m,) stacked values."""
+        if len(self.objectives) == 1:
+            return self.objectives[0].value
+        return np.concatenate([o.value for o in self.objectives])
+
+    @property
+    def is_inequality(self) -> bool:
+        """True when every objective of the level is an inequality."""
+        return all(o.is_inequality for o in self.objectives)
+
+
+@dataclass(frozen=True, eq=False)
+class Stack:
+    """Everything a method sees at one control tick.
+
+    Attributes:
+        levels: the prioritized levels, highest priority first (the centralized list of
+            section 4.5 in the paper's scenarios).
+        n_arm: number of arm joints (columns ``[0, n_arm)`` of every Jacobian).
+        n_vehicle: number of actuated vehicle twist components (columns
+            ``[n_arm, n_arm + n_vehicle)``).
+        dt: control period of this tick [s] (the arm period, 0.01 s at 100 Hz).
+        vehicle_tick: True when the vehicle command computed now is applied (10 Hz in the
+            paper); on other ticks the vehicle keeps its held command (section 4.4).
+        v_measured: (n_vehicle,) measured vehicle body twist [m/s, rad/s] (navigation).
+        v_held: (n_vehicle,) vehicle command currently held by the vehicle controller.
+        time: simulation time [s].
+        arm_levels: levels for the arm recursion of the DP coordinator (eqs. 46-49), or
+            None to use ``levels``.
+        vehicle_levels: levels for the vehicle recursion of the DP coordinator
+            (eqs. 50-54), or None to use ``levels``.
+        validate: check shapes and finiteness on construction (default True).
+    """
+
+    levels: tuple[Level, ...]
+    n_arm: int
+    n_vehicle: int
+    dt: float
+    vehicle_tick: bool = True
+    v_measured: Array | None = None
+    v_held: Array | None = None
+    time: float = 0.0
+    arm_levels: tuple[Level, ...] | None = None
+    vehicle_levels: tuple[Level, ...] | None = None
+    validate: bool = field(default=True, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "levels", tuple(self.levels))
+        if self.arm_levels is not None:
+            object.__setattr__(self, "arm_levels", tuple(self.arm_levels))
+        if self.vehicle_levels is not None:
+            object.__setattr__(self, "vehicle_levels", tuple(self.vehicle_levels))
+        nv = int(self.n_vehicle)
+        for attr in ("v_measured", "v_held"):
+            x = getattr(self, attr)
+            object.__setattr__(
+                self, attr, np.zeros(nv) if x is None else np.asarray(x, dtype=float)
+            )
+        if self.validate:
+            self.check()
+
+    @property
+    def n(self) -> int:
+        """Number of columns of y."""
+        return self.n_arm + self.n_vehicle
+
+    def all_levels(self) -> tuple[Level, ...]:
+        """Distinct levels of every ordering the Stack carries."""
+        seen: dict[int, Level] = {}
+        for group in (self.levels, self.arm_levels or (), self.vehicle_levels or ()):
+            for lv in group:
+                seen.setdefault(id(lv), lv)
+        return tuple(seen.values())
+
+    def objectives(self) -> tuple[Objective, ...]:
+        """Distinct objectives of every ordering, in first-seen order."""
+        seen: dict[int, Objective] = {}
+        for lv in self.all_levels():
+            for o in lv.objectives:
+                seen.setdefault(id(o), o)
+        return tuple(seen.values())
+
+    def check(self) -> None:
+        """Raise ContractError on a wrong shape, a NaN/inf entry or an inconsistent size."""
+        if self.n_arm < 0 or self.n_vehicle < 0 or self.n_arm + self.n_vehicle == 0:
+            raise ContractError(
+                f"stack: n_arm={self.n_arm}, n_vehicle={self.n_vehicle} must be >= 0 "
+                "and not both zero"
+            )
+        if not (math.isfinite(self.dt) and self.dt > 0.0):
+            raise ContractError(f"stack: dt must be a positive number of seconds, got {self.dt}")
+        if not self.levels:
+            raise ContractError("stack: no levels")
+        for attr in ("v_measured", "v_held"):
+            x = getattr(self, attr)
+            if x.shape != (self.n_vehicle,):
+                raise ContractError(
+                    f"stack: {attr} has shape {x.shape}, expected ({self.n_vehicle},)"
+                )
+        n = self.n
+        objs = self.objectives()
+        for o in objs:
+            if o.jacobian.shape[1] != n:
+                raise ContractError(
+                    f"objective {o.name!r}: jacobian has {o.jacobian.shape[1]} columns, "
+                    f"the stack has n = n_arm + n_vehicle = {n}"
+                )
+        parts = [o.value for o in objs] + [o.jacobian.ravel() for o in objs]
+        parts += [self.v_measured, self.v_held]
+        if not np.isfinite(np.concatenate(parts)).all():
+            bad = [
+                o.name
+                for o in objs
+                if not (np.isfinite(o.value).all() and np.isfinite(o.jacobian).all())
+            ]
+            where = ", ".join(bad) if bad else "v_measured / v_held"
+            raise ContractError(f"stack: non-finite entries in {where}")
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """A method's answer at one tick.
+
+    Attributes:
+        qdot: (n_arm,) arm joint-rate reference [rad/s].
+        v: (n_vehicle,) vehicle body-twist reference [m/s, rad/s]; applied only on vehicle
+            ticks (the harness holds it in between).
+        ok: False when the method could not produce a valid answer (numerical failure,
+            infeasibility); ``qdot`` and ``v`` are then zero.
+        reason: why ``ok`` is False (empty when ok).
+        diagnostics: per-method scalars, e.g. ``{"alpha/manipulability": 0.3}``; the
+            harness records them in the trace (activation histories of the paper's fig. 6).
+    """
+
+    qdot: Array
+    v: Array
+    ok: bool = True
+    reason: str = ""
+    diagnostics: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def y(self) -> Array:
+        """(n,) stacked [qdot; v]."""
+        return np.concatenate([self.qdot, self.v])
+
+    @classmethod
+    def from_y(
+        cls, y: Array, n_arm: int, diagnostics: Mapping[str, float] | None = None
+    ) -> Command:
+        """Split a full y into qdot and v."""
+        return cls(
+            qdot=np.asarray(y[:n_arm], dtype=float).copy(),
+            v=np.asarray(y[n_arm:], dtype=float).copy(),
+            diagnostics=dict(diagnostics or {}),
+        )
+
+    @classmethod
+    def failure(cls, stack: Stack, reason: str, **diagnostics: float) -> Command:
+        """A zero command with ``ok=False`` and the reason."""
+        return cls(
+            qdot=np.zeros(stack.n_arm),
+            v=np.zeros(stack.n_vehicle),
+            ok=False,
+            reason=reason,
+            diagnostics=dict(diagnostics),
+        )
+
+    def check(self, stack: Stack) -> Command:
+        """Return self if shapes and values are valid, else a failure Command with why."""
+        q = np.asarray(self.qdot)
+        v = np.asarray(self.v)
+        if q.shape != (stack.n_arm,) or v.shape != (stack.n_vehicle,):
+            return Command.failure(
+                stack,
+                f"command has shapes qdot {q.shape}, v {v.shape}; expected "
+                f"({stack.n_arm},), ({stack.n_vehicle},)",
+            )
+        if self.ok and not (np.isfinite(q).all() and np.isfinite(v).all()):
+            return Command.failure(stack, "method returned non-finite velocities")
+        return self
+
+
+class Method:
+    """Base class of every method: untimed ``setup``, timed ``solve``.
+
+    Subclasses are registered with :func:`bench.registry.register_method` (in-tree) or
+    through the entry-point group ``ineqbench.methods`` (installed packages). A method is
+    pure linear algebra on the Stack: it never touches MuJoCo or pinocchio.
+
+    Class attributes:
+        name: registry name (set by the registry).
+        family: method family, e.g. ``"activation-function recursion"``.
+        description: one line for ``python -m bench list methods``.
+        requires: importable module names of optional dependencies; when one is missing the
+            method is listed as unavailable with the reason.
+        centralized: True when one solve computes the whole y at once; False for
+            coordinators (DP) that treat arm and vehicle as separate agents.
+
+    Parameters are keyword arguments of ``__init__``, each documented in the subclass.
+    """
+
+    name: ClassVar[str] = ""
+    family: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    requires: ClassVar[tuple[str, ...]] = ()
+    centralized: ClassVar[bool] = True
+
+    def __init__(self, **params: Any) -> None:
+        if params:
+            raise TypeError(
+                f"method {self.name or type(self).__name__!r} takes no parameters; "
+                f"got {sorted(params)}"
+            )
+
+    def setup(self, stack: Stack) -> None:
+        """Prepare for a run (untimed): allocate, build solver objects, compile.
+
+        Called once with the first Stack of a run; the shapes of later stacks may still
+        differ (levels can change size), so ``solve`` must not rely on them.
+        """
+
+    def solve(self, stack: Stack) -> Command:
+        """Compute the command for this tick (the only timed call).
+
+        Must return ``Command.failure(stack, reason)`` instead of raising on numerical
+        failure.
+        """
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget any state kept between ticks (called between runs)."""
+
+
+def stack_levels(levels: Sequence[Level]) -> tuple[Array, Array]:
+    """Stack the rows of several levels: ((m, n) Jacobian, (m,) values)."""
+    return (
+        np.vstack([lv.jacobian for lv in levels]),
+        np.concatenate([lv.value for lv in levels]),
+    )
