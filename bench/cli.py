@@ -1,0 +1,144 @@
+"""Command line: ``python -m bench`` (or the ``ineqbench`` console script).
+
+Verbs::
+
+    list methods|scenarios|suites
+    run --suite S [--methods ...] [--scenarios ...] [--seeds N] [--out DIR] [--force]
+        [--executor local|dask] [--address ADDR] [--workers N] [--duration T]
+    report DIR
+    perf [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from bench.executors import single_thread_env
+
+LIST_KINDS = ("methods", "scenarios", "suites")
+EXECUTORS = ("local", "dask")
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    if args.what == "methods":
+        from bench.registry import list_methods
+
+        rows = list_methods()
+        w = max([len(r.name) for r in rows] + [4])
+        f = max([len(r.family) for r in rows] + [6])
+        print(f"{'name':<{w}}  {'family':<{f}}  {'available':<9}  description")
+        for r in rows:
+            avail = "yes" if r.available else "no"
+            desc = r.description if r.available else f"{r.description} [{r.reason}]"
+            print(f"{r.name:<{w}}  {r.family:<{f}}  {avail:<9}  {desc}")
+    elif args.what == "scenarios":
+        from scenarios.catalog import SCENARIOS
+
+        w = max(len(n) for n in SCENARIOS)
+        print(f"{'name':<{w}}  {'duration':>8}  {'tags':<22}  description")
+        for n, s in SCENARIOS.items():
+            print(f"{n:<{w}}  {s.duration:>7.0f}s  {','.join(s.tags):<22}  {s.description}")
+    else:
+        from scenarios.catalog import SUITES
+
+        for n, s in SUITES.items():
+            print(f"{n:<11} seeds={s.seeds:<3} {s.description}: {', '.join(s.scenarios)}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from bench.executors import DaskExecutor, LocalExecutor
+    from bench.sweep import SweepConfig, SweepError, run_sweep
+
+    if args.executor == "dask":
+        if not args.address:
+            print(
+                "error: --executor dask needs --address (e.g. tcp://127.0.0.1:8786)",
+                file=sys.stderr,
+            )
+            return 2
+        executor = DaskExecutor(args.address)
+    else:
+        executor = LocalExecutor(args.workers)
+    cfg = SweepConfig(
+        suite=args.suite,
+        scenarios=tuple(args.scenarios or ()),
+        methods=tuple(args.methods or ()),
+        seeds=args.seeds,
+        duration=args.duration,
+        time_limit=args.time_limit,
+    )
+    out = args.out or os.path.join("out", args.suite)
+    try:
+        summary = run_sweep(
+            cfg, out, executor=executor, force=args.force, progress=not args.no_progress
+        )
+    except SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"{summary['ran']} run(s) done ({summary['failed']} failed), {summary['skipped']} "
+        f"skipped as already finished; results in {summary['out']} "
+        f"(report: {os.path.join(summary['out'], 'report.md')})"
+    )
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from bench.report import write_report
+
+    if not os.path.isdir(os.path.join(args.dir, "runs")):
+        print(f"error: {args.dir!r} is not a results folder (no runs/ inside)", file=sys.stderr)
+        return 2
+    path = write_report(args.dir, figures=args.figures)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_perf(args: argparse.Namespace) -> int:
+    from bench import perf
+
+    return int(perf.main(args.rest) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = p.add_subparsers(dest="verb", required=True)
+    pl = sub.add_parser("list", help="list methods, scenarios or suites")
+    pl.add_argument("what", choices=LIST_KINDS)
+    pl.set_defaults(func=_cmd_list)
+    pr = sub.add_parser("run", help="run a sweep")
+    pr.add_argument("--suite", required=True)
+    pr.add_argument("--methods", nargs="+")
+    pr.add_argument("--scenarios", nargs="+")
+    pr.add_argument("--seeds", type=int)
+    pr.add_argument("--out")
+    pr.add_argument("--force", action="store_true", help="rerun finished runs, overwrite")
+    pr.add_argument("--executor", choices=EXECUTORS, default="local")
+    pr.add_argument("--address", help="Dask scheduler address for --executor dask")
+    pr.add_argument("--workers", type=int, default=2, help="local worker processes (2)")
+    pr.add_argument("--duration", type=float, help="override every scenario's duration [s]")
+    pr.add_argument("--time-limit", type=float, default=600.0, help="per-run wall limit [s]")
+    pr.add_argument("--no-progress", action="store_true")
+    pr.set_defaults(func=_cmd_run)
+    prep = sub.add_parser("report", help="regenerate report and figures from saved results")
+    prep.add_argument("dir")
+    prep.add_argument("--figures", choices=("all", "paper"), default="all")
+    prep.set_defaults(func=_cmd_report)
+    pp = sub.add_parser("perf", help="solve-time benchmark of every method")
+    pp.add_argument("rest", nargs=argparse.REMAINDER)
+    pp.set_defaults(func=_cmd_perf)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    single_thread_env()
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))

@@ -1,0 +1,380 @@
+"""The generated Markdown report of a results folder (never edited by hand).
+
+``python -m bench report DIR`` rebuilds ``DIR/report.md`` and ``DIR/figures/*.png`` from the
+saved table and traces, without rerunning anything.
+
+Summary scores follow qpbenchmark: for each metric, the shifted geometric mean over all
+(scenario, seed) runs of a method, ``exp(mean(log(x + s))) - s``, divided by the best
+method's value (so the best is 1.0). A failed or timed-out run counts as a penalty value:
+ten times the worst value any method reached on that metric in that scenario (or 10 s of
+the metric's shift when nothing succeeded). Smaller is better for every scored metric.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from bench import plots
+from bench.metrics import METRIC_DEFINITIONS, continuity_exponent
+from bench.results import ResultsDir
+
+SCORED: tuple[tuple[str, str, float], ...] = (
+    ("solve_median_us", "CPU time (median solve) [us]", 10.0),
+    ("viol_norm_max", "worst violation / band [1]", 0.01),
+    ("max_jump_qdot", "max jump of qdot [rad/s]", 1e-3),
+    ("final_pos_err", "final end-effector error [m]", 0.01),
+)
+"""(metric, label, shift) of the summary scores."""
+
+KNOWN_LIMITATIONS = (
+    "The arm is a public stand-in of the same lineage as the TRIDENT arm (the MARIS arm's "
+    "joint limits with a reconstructed chain), not the TRIDENT arm itself.",
+    "The dynamic control layer is MuJoCo's velocity servos plus an integral term on the "
+    "vehicle, not the paper's dynamic control layer (section 5).",
+    "Hydrodynamics: MuJoCo's inertia-box quadratic drag with added mass on the vehicle's "
+    "degrees of freedom; no thruster dynamics beyond saturation.",
+    "Vision is analytic (pose from the simulator with noise, dropouts, cone and ray-tested "
+    "occlusion), not image processing.",
+    "Timing covers Method.solve only (wall and thread CPU time), measured in Python on this "
+    "machine with one BLAS thread per worker and one worker pinned per core; Stack building "
+    "(kinematics and objectives) is shared by all methods and excluded.",
+    "Constraint violations are measured on the objective values the controller computed from "
+    "its estimate; for the arm objectives the estimate is the encoder reading. Joint-stop "
+    "penetration uses the true joint angles.",
+)
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool | np.bool_):
+        return "yes" if x else "no"
+    if isinstance(x, int | np.integer):
+        return str(int(x))
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if not math.isfinite(f):
+        return "-"
+    if f == 0:
+        return "0"
+    if abs(f) >= 1000 or abs(f) < 1e-3:
+        return f"{f:.2e}"
+    return f"{f:.{digits}g}"
+
+
+def md_table(df: pd.DataFrame) -> str:
+    """A DataFrame as a GitHub Markdown table (values formatted)."""
+    if df.empty:
+        return "_(no rows)_\n"
+    head = "| " + " | ".join(str(c) for c in df.columns) + " |"
+    sep = "|" + "|".join("---" for _ in df.columns) + "|"
+    lines = [head, sep]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(_fmt(v) for v in r.to_numpy()) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def shifted_geomean(x: np.ndarray, shift: float) -> float:
+    """exp(mean(log(x + shift))) - shift, for x >= 0."""
+    x = np.asarray(x, dtype=float)
+    if len(x) == 0:
+        return float("nan")
+    return float(np.exp(np.mean(np.log(np.maximum(x, 0.0) + shift))) - shift)
+
+
+def summary_scores(table: pd.DataFrame) -> pd.DataFrame:
+    """Per method: normalized shifted geometric means of the scored metrics (best = 1)."""
+    if table.empty:
+        return pd.DataFrame()
+    rows: dict[str, dict[str, float]] = {m: {} for m in sorted(table["method"].unique())}
+    for metric, label, shift in SCORED:
+        if metric not in table:
+            continue
+        vals: dict[str, list[float]] = {m: [] for m in rows}
+        for _, g in table.groupby("scenario"):
+            ok = g[g["status"] == "ok"][metric].astype(float)
+            ok = ok[np.isfinite(ok)]
+            penalty = 10.0 * float(ok.max()) if len(ok) and ok.max() > 0 else 10.0 * shift
+            for _, r in g.iterrows():
+                x = float(r[metric]) if r["status"] == "ok" and pd.notna(r[metric]) else penalty
+                vals[r["method"]].append(x if math.isfinite(x) else penalty)
+        sgm = {m: shifted_geomean(np.array(v), shift) for m, v in vals.items() if v}
+        finite = [v for v in sgm.values() if math.isfinite(v)]
+        best = min(finite) if finite else float("nan")
+        for m, v in sgm.items():
+            rows[m][label] = (v + shift) / (best + shift) if math.isfinite(best) else float("nan")
+    out = pd.DataFrame.from_dict(rows, orient="index")
+    out.index.name = "method"
+    out = out.reset_index()
+    n_runs = table.groupby("method").size()
+    n_ok = table[table["status"] == "ok"].groupby("method").size()
+    out.insert(1, "runs", [int(n_runs.get(m, 0)) for m in out["method"]])
+    out.insert(2, "ok", [int(n_ok.get(m, 0)) for m in out["method"]])
+    succ = table.groupby("method")["success"].mean() if "success" in table else None
+    if succ is not None:
+        out.insert(3, "success rate", [float(succ.get(m, 0.0)) for m in out["method"]])
+    return out
+
+
+PER_SCENARIO = (
+    ("success", "success", "mean"),
+    ("final_pos_err", "final pos err [m]", "median"),
+    ("time_to_reach", "time to reach [s]", "median"),
+    ("viol_norm_max", "max viol/band", "max"),
+    ("joint_stop_penetration", "stop pen. [rad]", "max"),
+    ("max_jump_qdot", "max jump qdot [rad/s]", "max"),
+    ("max_jump_v", "max jump v [m/s]", "max"),
+    ("jerk_rms_qdot", "jerk RMS [rad/s^3]", "median"),
+    ("vehicle_path", "vehicle path [m]", "median"),
+    ("visible_fraction", "visible", "median"),
+    ("fidelity_gap_max", "fidelity gap", "max"),
+    ("solve_median_us", "solve median [us]", "median"),
+    ("solve_p99_us", "solve p99 [us]", "median"),
+)
+
+
+def scenario_table(g: pd.DataFrame) -> pd.DataFrame:
+    """One row per method in a scenario, aggregated over seeds."""
+    rows = []
+    for m, gm in g.groupby("method"):
+        ok = gm[gm["status"] == "ok"]
+        r: dict[str, Any] = {"method": m, "runs": len(gm), "ok": len(ok)}
+        for col, label, how in PER_SCENARIO:
+            src = gm if col == "success" else ok
+            if col not in src or src[col].dropna().empty:
+                r[label] = None
+                continue
+            x = src[col].astype(float)
+            r[label] = getattr(x, how)()
+        fails = gm[gm["status"] != "ok"]
+        r["failures"] = (
+            "; ".join(
+                sorted(
+                    {
+                        f"{s}: {str(rs)[:60]}"
+                        for s, rs in zip(fails["status"], fails["reason"], strict=False)
+                    }
+                )
+            )
+            or "-"
+        )
+        rows.append(r)
+    return pd.DataFrame(rows)
+
+
+def continuity_points(table: pd.DataFrame) -> pd.DataFrame:
+    """(method, dt, max_jump_qdot) of the continuity suite's successful runs."""
+    if table.empty or "control_rate" not in table:
+        return pd.DataFrame(columns=["method", "dt", "max_jump_qdot"])
+    c = table[table["scenario"].str.startswith("continuity_") & (table["status"] == "ok")]
+    if c.empty:
+        return pd.DataFrame(columns=["method", "dt", "max_jump_qdot"])
+    pts = c.groupby(["method", "control_rate"])["max_jump_qdot"].max().reset_index()
+    pts["dt"] = 1.0 / pts["control_rate"]
+    return pts[["method", "dt", "max_jump_qdot"]]
+
+
+def continuity_table(table: pd.DataFrame) -> pd.DataFrame:
+    pts = continuity_points(table)
+    rows = []
+    for m, g in pts.groupby("method"):
+        rows.append(
+            {
+                "method": m,
+                "rates": len(g),
+                "continuity exponent": continuity_exponent(
+                    g["dt"].to_numpy(), g["max_jump_qdot"].to_numpy()
+                ),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _methods_table(methods: list[str]) -> pd.DataFrame:
+    from bench.registry import list_methods
+
+    info = {i.name: i for i in list_methods()}
+    rows = []
+    for m in methods:
+        i = info.get(m)
+        rows.append(
+            {
+                "method": m,
+                "family": i.family if i else "(plugin)",
+                "description": i.description if i else "",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _fig_name(scenario: str, method: str, which: str) -> str:
+    safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in method)
+    return f"{which}__{scenario}__{safe}.png"
+
+
+def make_figures(root: Path, table: pd.DataFrame, figures: str = "all") -> dict[str, Any]:
+    """Write every figure; returns {key: relative path} for embedding."""
+    rdir = ResultsDir(root)
+    figdir = root / "figures"
+    out: dict[str, Any] = {"paper": {}, "compare": {}}
+    if table.empty:
+        return out
+    meta_lims = _joint_limits()
+    seed0 = table[(table["seed"] == table["seed"].min())]
+    by_scen: dict[str, dict[str, pd.DataFrame]] = {}
+    for _, r in seed0.iterrows():
+        tr = rdir.load_trace(str(r["run_id"])) if "run_id" in r else None
+        if tr is None or tr.empty:
+            continue
+        by_scen.setdefault(r["scenario"], {})[r["method"]] = tr
+    for scen, traces in by_scen.items():
+        for m, tr in traces.items():
+            if figures != "all" and not m.startswith("simetti"):
+                continue
+            title = f"{scen}, {m}"
+            mu = next((c[4:] for c in tr.columns if c.startswith("obj/manip")), "manipulability")
+            p6 = plots.fig6_activations(tr, title, figdir / _fig_name(scen, m, "fig6"))
+            p7 = plots.fig7_manipulability_joints(
+                tr, title, figdir / _fig_name(scen, m, "fig7"), mu, *meta_lims
+            )
+            p8 = plots.fig8_velocities(tr, title, figdir / _fig_name(scen, m, "fig8"))
+            out["paper"][(scen, m)] = [str(p.relative_to(root)) for p in (p6, p7, p8)]
+        p = plots.cpu_time_distributions(
+            traces, f"solve time per tick, {scen}", figdir / f"cpu__{scen}.png"
+        )
+        q = plots.ee_error_over_time(
+            traces, f"end-effector error, {scen}", figdir / f"ee_error__{scen}.png"
+        )
+        out["compare"][scen] = [str(p.relative_to(root)), str(q.relative_to(root))]
+        dp = {k: v for k, v in traces.items() if k in ("simetti", "simetti_dp")}
+        if (
+            len(dp) == 2
+            and "current" in traces["simetti"]
+            and (traces["simetti"]["current"].max() > 0)
+        ):
+            c = plots.centralized_vs_dp(
+                dp,
+                f"centralized vs DP under current, {scen}",
+                figdir / f"central_vs_dp__{scen}.png",
+            )
+            out["compare"][scen].append(str(c.relative_to(root)))
+    v = plots.violation_vs_jump(table, figdir / "violation_vs_jump.png")
+    out["violation_vs_jump"] = str(v.relative_to(root))
+    pts = continuity_points(table)
+    if not pts.empty:
+        c = plots.continuity_sweep(pts, figdir / "continuity.png")
+        out["continuity"] = str(c.relative_to(root))
+    return out
+
+
+def _joint_limits() -> tuple[list[float], list[float]]:
+    lower = [-2.9, -1.6, -2.9, -2.95, -2.9, -1.65, -2.8]
+    upper = [2.9, 1.65, 2.9, 0.01, 2.9, 1.25, 2.8]
+    return lower, upper
+
+
+def _meta_section(meta: Mapping[str, Any]) -> str:
+    mach = meta.get("machine", {})
+    pk = mach.get("packages", {})
+    lines = [
+        f"- commit: `{(mach.get('commit') or 'unknown')[:12]}`"
+        + (" (dirty tree)" if mach.get("dirty") else ""),
+        f"- machine: {mach.get('platform', '?')}, CPU {mach.get('cpu', '?')}, "
+        f"{mach.get('cpu_count', '?')} cores, Python {mach.get('python', '?')}",
+        f"- executor: {meta.get('executor', '?')}; BLAS/OpenMP threads per worker: "
+        f"{(mach.get('threads') or {}).get('OMP_NUM_THREADS', '?')}",
+        "- packages: " + ", ".join(f"{k} {v}" for k, v in pk.items() if v),
+        f"- sweep wall time: {_fmt(meta.get('sweep_wall_s'))} s",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(root: str | Path, figures: str = "all") -> Path:
+    """(Re)generate ``report.md`` and the figures of a results folder."""
+    root = Path(root)
+    rdir = ResultsDir(root)
+    table = rdir.write_table()
+    meta = {}
+    if (root / "meta.json").exists():
+        meta = json.loads((root / "meta.json").read_text())
+    figs = make_figures(root, table, figures)
+    parts = ["# ineqbench report\n", "_Generated by `python -m bench report`; do not edit._\n"]
+    parts.append("## Metadata\n")
+    parts.append(_meta_section(meta))
+    if table.empty:
+        parts.append("\nNo runs in this folder.\n")
+        path = root / "report.md"
+        path.write_text("\n".join(parts))
+        return path
+    suites = ", ".join(sorted(table["suite"].unique()))
+    parts.append(
+        f"- suites: {suites}; runs: {len(table)}; ok: {int((table['status'] == 'ok').sum())}\n"
+    )
+    parts.append("## Methods\n")
+    parts.append(md_table(_methods_table(sorted(table["method"].unique()))))
+    try:
+        from bench.reproduction import reproduction_section
+
+        parts.append(reproduction_section(root, table))
+    except ImportError:
+        pass
+    parts.append("## Summary scores\n")
+    parts.append(
+        "Shifted geometric mean over all runs of each method, normalized so the best method is "
+        "1.0 (smaller is better). A failed run counts as ten times the worst value reached in "
+        "its scenario. Shifts: " + ", ".join(f"{label}: {s:g}" for _, label, s in SCORED) + ".\n"
+    )
+    parts.append(md_table(summary_scores(table)))
+    ct = continuity_table(table)
+    if not ct.empty:
+        parts.append("## Continuity exponent\n")
+        parts.append(
+            "Slope of log(max jump of qdot) against log(dt) over the continuity suite's rate "
+            "sweep: about 1 for a law continuous in time, about 0 for one that jumps.\n"
+        )
+        parts.append(md_table(ct))
+        if "continuity" in figs:
+            parts.append(f"\n![continuity]({figs['continuity']})\n")
+    parts.append("## Results by scenario\n")
+    for scen, g in table.groupby("scenario", sort=False):
+        parts.append(f"### {scen}\n")
+        try:
+            from scenarios.catalog import get_scenario
+
+            parts.append(f"{get_scenario(str(scen)).description}.\n")
+        except Exception:
+            pass
+        parts.append(md_table(scenario_table(g)))
+        for p in figs["compare"].get(scen, []):
+            parts.append(f"\n![{Path(p).stem}]({p})\n")
+    parts.append("## Constraint violation against continuity\n")
+    parts.append(f"![violation vs jump]({figs['violation_vs_jump']})\n")
+    if figs["paper"]:
+        parts.append("## The paper's figures 6-8 for each (scenario, method)\n")
+        for (scen, m), ps in sorted(figs["paper"].items()):
+            if m in ("simetti", "simetti_dp") and scen in ("paper_sim", "smoke_paper"):
+                parts.append(f"### {scen}, {m}\n")
+                for p in ps:
+                    parts.append(f"![{Path(p).stem}]({p})\n")
+        others = [(k, ps) for k, ps in sorted(figs["paper"].items())]
+        parts.append(
+            "\nAll figures: " + ", ".join(f"[{s}/{m}]({ps[0]})" for (s, m), ps in others) + "\n"
+        )
+    parts.append("## Metric definitions\n")
+    parts.append(
+        md_table(pd.DataFrame(METRIC_DEFINITIONS, columns=["metric", "unit", "definition"]))
+    )
+    parts.append("## Known limitations\n")
+    parts.append("\n".join(f"- {x}" for x in KNOWN_LIMITATIONS) + "\n")
+    path = root / "report.md"
+    path.write_text("\n".join(parts))
+    return path

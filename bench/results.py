@@ -1,0 +1,271 @@
+"""Results folders: atomic per-run files, the long table, the sidecar.
+
+Layout of a results folder::
+
+    DIR/
+      sweep.json            the sweep's settings (suites, scenarios, methods, seeds, overrides)
+      runs/<run_id>.json    one results row per finished run, with its settings hash
+      traces/<run_id>.parquet
+      results.csv           the long table, one row per (suite, scenario, method, seed)
+      results.parquet
+      meta.json             machine, CPU, package versions, commit (+ dirty flag), settings
+      report.md, figures/   written by bench.report
+
+Every per-run file is written to a temporary name and renamed, so an interrupted sweep
+loses only the runs in flight; a rerun skips every run whose row exists with the same
+settings hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import subprocess
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+PACKAGES = (
+    "ineqbench",
+    "numpy",
+    "pin",
+    "mujoco",
+    "pandas",
+    "pyarrow",
+    "numba",
+    "proxsuite",
+    "osqp",
+    "daqp",
+    "qpsolvers",
+    "cvxpy",
+    "matplotlib",
+    "dask",
+    "distributed",
+)
+KEY_COLUMNS = ["suite", "scenario", "method", "seed"]
+
+
+class ResultsError(ValueError):
+    """A results folder that holds results of a different configuration."""
+
+
+def settings_hash(settings: Mapping[str, Any]) -> str:
+    """Stable short hash of a JSON-friendly settings mapping."""
+    blob = json.dumps(settings, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write JSON atomically."""
+
+    def default(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        return str(o)
+
+    if isinstance(obj, Mapping):
+        obj = {k: _clean(v) for k, v in obj.items()}
+    _atomic_write_bytes(path, json.dumps(obj, indent=1, sort_keys=True, default=default).encode())
+
+
+def trace_to_bytes(trace: pd.DataFrame) -> bytes:
+    """Serialize a trace to Parquet bytes."""
+    import io
+
+    buf = io.BytesIO()
+    trace.to_parquet(buf, index=False)
+    return buf.getvalue()
+
+
+class ResultsDir:
+    """A results folder (see the module docstring)."""
+
+    def __init__(self, root: str | os.PathLike[str]) -> None:
+        self.root = Path(root)
+
+    @property
+    def runs(self) -> Path:
+        return self.root / "runs"
+
+    @property
+    def traces(self) -> Path:
+        return self.root / "traces"
+
+    def row_path(self, run_id: str) -> Path:
+        return self.runs / f"{run_id}.json"
+
+    def trace_path(self, run_id: str) -> Path:
+        return self.traces / f"{run_id}.parquet"
+
+    # --- configuration guard ---------------------------------------------------------
+    def check_sweep(self, sweep: Mapping[str, Any], force: bool) -> None:
+        """Refuse a folder holding results of a different configuration (unless force).
+
+        The configuration is everything but the selection: the same folder may collect
+        more methods, scenarios or seeds of one configuration over several commands.
+        """
+        path = self.root / "sweep.json"
+        if not path.exists():
+            return
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            old = {}
+        if old.get("config_hash") != sweep.get("config_hash") and not force:
+            raise ResultsError(
+                f"{self.root} holds results of a different configuration "
+                f"(config hash {old.get('config_hash')} vs {sweep.get('config_hash')}); "
+                "use another --out folder or --force to overwrite"
+            )
+
+    def write_sweep(self, sweep: Mapping[str, Any]) -> None:
+        write_json(self.root / "sweep.json", dict(sweep))
+
+    # --- per-run files ---------------------------------------------------------------
+    def is_done(self, run_id: str, run_hash: str) -> bool:
+        """True when the run's row exists with the same settings hash."""
+        p = self.row_path(run_id)
+        if not p.exists():
+            return False
+        try:
+            row = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError):
+            return False
+        return bool(row.get("settings_hash") == run_hash)
+
+    def write_run(self, run_id: str, row: Mapping[str, Any], trace_bytes: bytes | None) -> None:
+        """Write a run's trace then its row (the row marks the run as finished)."""
+        if trace_bytes is not None:
+            _atomic_write_bytes(self.trace_path(run_id), trace_bytes)
+        write_json(self.row_path(run_id), dict(row))
+
+    def load_rows(self) -> list[dict[str, Any]]:
+        rows = []
+        for p in sorted(self.runs.glob("*.json")):
+            try:
+                rows.append(json.loads(p.read_text()))
+            except (OSError, json.JSONDecodeError):
+                continue
+        return rows
+
+    def load_trace(self, run_id: str) -> pd.DataFrame | None:
+        p = self.trace_path(run_id)
+        if not p.exists():
+            return None
+        return pd.read_parquet(p)
+
+    # --- the long table ----------------------------------------------------------------
+    def write_table(self) -> pd.DataFrame:
+        """Build the long table from the per-run rows (once) and write CSV and Parquet."""
+        rows = self.load_rows()
+        df = pd.DataFrame.from_records(rows) if rows else pd.DataFrame(columns=KEY_COLUMNS)
+        if len(df):
+            df = df.sort_values(KEY_COLUMNS, kind="stable").reset_index(drop=True)
+            first = [c for c in [*KEY_COLUMNS, "status", "reason"] if c in df]
+            df = df[first + sorted(c for c in df.columns if c not in first)]
+        data = df.to_csv(index=False).encode()
+        _atomic_write_bytes(self.root / "results.csv", data)
+        pq = df.copy()
+        for c in pq.columns:
+            if pq[c].dtype == object:
+                pq[c] = pq[c].map(lambda v: v if v is None or isinstance(v, str) else str(v))
+        _atomic_write_bytes(self.root / "results.parquet", trace_to_bytes(pq))
+        return df
+
+    def load_table(self) -> pd.DataFrame:
+        p = self.root / "results.parquet"
+        if p.exists():
+            return pd.read_parquet(p)
+        return self.write_table()
+
+
+def _git(*args: str) -> str:
+    try:
+        out = subprocess.run(
+            ["git", *args],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            cwd=Path(__file__).resolve().parent.parent,
+        )
+        return out.stdout.strip() if out.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def cpu_model() -> str:
+    """The CPU's model name (Linux /proc/cpuinfo), or platform.processor()."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_info() -> dict[str, Any]:
+    """Machine, CPU, package versions, commit with dirty flag."""
+    versions = {}
+    for p in PACKAGES:
+        try:
+            versions[p] = importlib.metadata.version(p)
+        except importlib.metadata.PackageNotFoundError:
+            versions[p] = None
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return {
+        "hostname_hash": hashlib.sha256(platform.node().encode()).hexdigest()[:8],
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu": cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "packages": versions,
+        "commit": _git("rev-parse", "HEAD"),
+        "dirty": bool(status),
+        "threads": {
+            k: os.environ.get(k)
+            for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+        },
+    }
+
+
+def write_meta(root: Path, sweep: Mapping[str, Any], extra: Mapping[str, Any]) -> None:
+    """Write the sidecar ``meta.json``."""
+    write_json(root / "meta.json", {"machine": machine_info(), "sweep": dict(sweep), **extra})
+
+
+def run_ids(rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    return [str(r.get("run_id")) for r in rows]

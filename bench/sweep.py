@@ -1,0 +1,203 @@
+"""A sweep: select (scenario, method, seed) runs, validate up front, execute, collect.
+
+Validation happens before anything runs: unknown suite, scenario or method names, an empty
+selection, unavailable methods, scenario parameters outside their ranges and a results
+folder holding a different configuration all raise :class:`SweepError` with the valid
+options, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from bench.executors import LocalExecutor
+from bench.registry import UnknownMethodError, available_names, load_method
+from bench.results import ResultsDir, ResultsError, settings_hash, write_meta
+from bench.runner import RunSpec
+
+
+class SweepError(ValueError):
+    """Bad sweep configuration (reported before anything runs)."""
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A sweep's selection and settings.
+
+    Attributes:
+        suite: suite name.
+        scenarios: scenario names (empty: the suite's).
+        methods: method names or specs (empty: the suite's, or every available method).
+        seeds: number of seeds (None: the suite's default); seeds are 0..seeds-1.
+        method_params: per-method keyword parameters ``{method: {param: value}}``.
+        world: world overrides applied to every scenario.
+        objectives: objective-parameter overrides applied to every scenario.
+        duration: override of every scenario's duration [s].
+        time_limit: wall-clock limit per run [s].
+        fidelity_every: priority-fidelity sampling period [vehicle ticks], 0 = off.
+    """
+
+    suite: str
+    scenarios: tuple[str, ...] = ()
+    methods: tuple[str, ...] = ()
+    seeds: int | None = None
+    method_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    world: Mapping[str, Any] = field(default_factory=dict)
+    objectives: Mapping[str, Any] = field(default_factory=dict)
+    duration: float | None = None
+    time_limit: float = 600.0
+    fidelity_every: int = 10
+
+
+def plan(cfg: SweepConfig) -> list[RunSpec]:
+    """The runs of a sweep, validated (names, availability, ranges)."""
+    from scenarios.catalog import ScenarioError, build_configs, get_scenario, get_suite
+
+    try:
+        suite = get_suite(cfg.suite)
+    except ScenarioError as exc:
+        raise SweepError(str(exc)) from exc
+    scen = tuple(cfg.scenarios) or suite.scenarios
+    for s in scen:
+        try:
+            get_scenario(s)
+        except ScenarioError as exc:
+            raise SweepError(str(exc)) from exc
+    methods = tuple(cfg.methods) or suite.methods or tuple(available_names())
+    for m in methods:
+        try:
+            cls = load_method(m)
+            cls(**dict(cfg.method_params.get(m, {})))
+        except UnknownMethodError as exc:
+            raise SweepError(str(exc)) from exc
+        except (TypeError, ValueError) as exc:
+            raise SweepError(f"method {m!r}: bad parameters: {exc}") from exc
+    seeds = suite.seeds if cfg.seeds is None else int(cfg.seeds)
+    if seeds < 1:
+        raise SweepError(f"--seeds must be >= 1, got {seeds}")
+    specs = [
+        RunSpec(
+            suite=cfg.suite,
+            scenario=s,
+            method=m,
+            seed=k,
+            method_params=dict(cfg.method_params.get(m, {})),
+            world=dict(cfg.world),
+            objectives=dict(cfg.objectives),
+            duration=cfg.duration,
+            time_limit=cfg.time_limit,
+            fidelity_every=cfg.fidelity_every,
+        )
+        for s in scen
+        for m in methods
+        for k in range(seeds)
+    ]
+    if not specs:
+        raise SweepError("the selection is empty: no (scenario, method, seed) to run")
+    # scenario configs are validated once per (scenario, seed) before anything runs
+    for s in scen:
+        sc = get_scenario(s).with_overrides(cfg.world, cfg.objectives)
+        for k in range(seeds):
+            try:
+                build_configs(sc, k)
+            except (ValueError, TypeError) as exc:
+                raise SweepError(f"scenario {s!r} (seed {k}): {exc}") from exc
+    return specs
+
+
+def config_of(cfg: SweepConfig) -> dict[str, Any]:
+    """The configuration part of a sweep (not the selection), for the folder guard."""
+    from bench.overrides import to_plain
+
+    return {
+        "suite": cfg.suite,
+        "method_params": to_plain(dict(cfg.method_params)),
+        "world": to_plain(dict(cfg.world)),
+        "objectives": to_plain(dict(cfg.objectives)),
+        "duration": cfg.duration,
+        "fidelity_every": cfg.fidelity_every,
+    }
+
+
+def run_sweep(
+    cfg: SweepConfig,
+    out: str | Path,
+    *,
+    executor: Any = None,
+    force: bool = False,
+    progress: bool = True,
+    report: bool = True,
+) -> dict[str, Any]:
+    """Run a sweep into ``out``; returns a summary (planned, skipped, ran, failed).
+
+    Finished runs are skipped unless ``force``; every finished run is written atomically
+    as soon as it completes.
+    """
+    specs = plan(cfg)
+    rdir = ResultsDir(out)
+    conf = config_of(cfg)
+    sweep_info = {
+        "config": conf,
+        "config_hash": settings_hash(conf),
+        "selection": {
+            "suite": cfg.suite,
+            "scenarios": sorted({s.scenario for s in specs}),
+            "methods": sorted({s.method for s in specs}),
+            "seeds": sorted({s.seed for s in specs}),
+        },
+    }
+    try:
+        rdir.check_sweep(sweep_info, force)
+    except ResultsError as exc:
+        raise SweepError(str(exc)) from exc
+    hashes = {s.run_id: settings_hash(s.settings()) for s in specs}
+    todo = [s for s in specs if force or not rdir.is_done(s.run_id, hashes[s.run_id])]
+    rdir.root.mkdir(parents=True, exist_ok=True)
+    rdir.write_sweep(sweep_info)
+    executor = executor or LocalExecutor(2)
+    failures = 0
+    t0 = time.monotonic()
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="run", file=sys.stderr, dynamic_ncols=True)
+        bar.set_postfix(failed=0, skipped=len(specs) - len(todo))
+    try:
+        for spec, (row, data) in executor.map(todo):
+            row = dict(row)
+            row["run_id"] = spec.run_id
+            row["settings_hash"] = hashes[spec.run_id]
+            row["executor"] = executor.name
+            rdir.write_run(spec.run_id, row, data)
+            if row.get("status") != "ok":
+                failures += 1
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failed=failures, skipped=len(specs) - len(todo))
+    finally:
+        if bar is not None:
+            bar.close()
+        table = rdir.write_table()
+        write_meta(
+            rdir.root,
+            sweep_info,
+            {"executor": executor.describe(), "sweep_wall_s": time.monotonic() - t0},
+        )
+    if report:
+        from bench.report import write_report
+
+        write_report(rdir.root)
+    return {
+        "planned": len(specs),
+        "skipped": len(specs) - len(todo),
+        "ran": len(todo),
+        "failed": failures,
+        "rows": len(table),
+        "out": str(rdir.root),
+    }
