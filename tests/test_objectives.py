@@ -1,0 +1,286 @@
+"""Objectives of section 3.2: Jacobians by finite differences, hand values, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from bench.contract import Objective
+from scenarios.objectives import (
+    OBJECTIVE_NAMES,
+    ObjectiveComputer,
+    ObjectiveError,
+    ObjectiveParams,
+    objective_defaults_table,
+)
+from scenarios.robot import VARIANTS, RobotKinematics
+from scenarios.state import Estimate
+
+ALL_4DOF = tuple(x for x in OBJECTIVE_NAMES if x != "horizontal_attitude")
+PAPER_Q = np.array([0.0, 1.26, 0.0, -1.25, 0.0, 0.09, 0.0])
+
+
+@pytest.fixture(scope="module")
+def computers() -> dict[str, ObjectiveComputer]:
+    return {v: ObjectiveComputer(RobotKinematics(v)) for v in VARIANTS}
+
+
+def _quat_wxyz(rot: np.ndarray) -> np.ndarray:
+    x, y, z, w = pin.Quaternion(rot).coeffs()
+    return np.array([w, x, y, z])
+
+
+def _estimate(q, rot, obj_pos, obj_rot) -> Estimate:
+    return Estimate(
+        time=0.0,
+        q=np.asarray(q, dtype=float),
+        vehicle_position=np.zeros(3),
+        vehicle_quat=_quat_wxyz(rot),
+        v=np.zeros(6),
+        object_position=np.asarray(obj_pos, dtype=float),
+        object_rotation=np.asarray(obj_rot, dtype=float),
+    )
+
+
+def _perturbed(est: Estimate, dof: int, h: float, n_arm: int, vehicle_dofs) -> Estimate:
+    """State after y = h e_dof for a unit time: q + h e_i, or the vehicle moved by the body
+    twist through the SE(3) exponential with the object fixed in the world."""
+    if dof < n_arm:
+        q = est.q.copy()
+        q[dof] += h
+        return Estimate(
+            0.0,
+            q,
+            est.vehicle_position,
+            est.vehicle_quat,
+            est.v,
+            est.object_position,
+            est.object_rotation,
+        )
+    twist = np.zeros(6)
+    twist[vehicle_dofs[dof - n_arm]] = h
+    step = pin.exp6(pin.Motion(twist[:3], twist[3:]))  # new vehicle pose = old * step
+    inv = step.inverse()
+    rot = pin.Quaternion(est.vehicle_quat[0], *est.vehicle_quat[1:]).matrix() @ step.rotation
+    return Estimate(
+        0.0,
+        est.q,
+        est.vehicle_position,
+        _quat_wxyz(rot),
+        est.v,
+        inv.act(est.object_position),
+        inv.rotation @ est.object_rotation,
+    )
+
+
+def _random_estimate(rng, kin: RobotKinematics, kind: str) -> Estimate:
+    q = rng.uniform(kin.q_lower + 0.01, kin.q_upper - 0.01)
+    if kind == "near_limit":
+        i = rng.integers(7)
+        q[i] = kin.q_lower[i] + 0.002 if rng.random() < 0.5 else kin.q_upper[i] - 0.002
+    elif kind == "near_singular":
+        q = rng.normal(0.0, 0.03, 7)  # q = 0 is singular (arm stretched)
+    tilt = 0.3 if kin.variant == "6dof" else 0.05
+    rot = pin.exp3(np.r_[rng.uniform(-tilt, tilt, 2), rng.uniform(-np.pi, np.pi)])
+    obj = kin.camera_position + np.r_[rng.uniform(-0.6, 0.6, 2), rng.uniform(0.5, 1.6)]
+    kin.update(q, _quat_wxyz(rot))
+    ree = kin.site_rotation("ee")
+    while True:  # object attitude with an attitude error well away from pi
+        orot = ree @ pin.exp3(rng.normal(0.0, 1.0, 3))
+        if np.linalg.norm(pin.log3(orot @ ree.T)) < 2.6:
+            break
+    return _estimate(q, rot, obj, orot)
+
+
+@pytest.mark.parametrize("variant", ["4dof", "6dof"])
+def test_every_jacobian_matches_finite_differences(computers, variant: str) -> None:
+    """Central differences along each component of y, h = 1e-6, 50 configurations (20
+    random, 15 with a joint 2 mrad from a stop, 15 near the stretched-arm singularity).
+    Error per column measured relative to max(1, |column|): below 1e-6. (vehicle_motion,
+    eq. 45, is a rate objective with no position-level value; it is checked by hand.)"""
+    comp = computers[variant]
+    kin = comp.robot
+    names = tuple(x for x in comp.available() if x != "vehicle_motion")
+    rng = np.random.default_rng(10 if variant == "4dof" else 11)
+    h = 1e-6
+    kinds = ["random"] * 20 + ["near_limit"] * 15 + ["near_singular"] * 15
+    for kind in kinds:
+        est = _random_estimate(rng, kin, kind)
+        base = comp.compute(est, names)
+        jac = {k: o.jacobian.copy() for k, o in base.items()}
+        fd = {k: np.zeros_like(v) for k, v in jac.items()}
+        for j in range(kin.n):
+            plus = comp.compute(_perturbed(est, j, h, 7, kin.vehicle_dofs), names)
+            minus = comp.compute(_perturbed(est, j, -h, 7, kin.vehicle_dofs), names)
+            for k in fd:
+                fd[k][:, j] = (plus[k].value - minus[k].value) / (2 * h)
+        for k in jac:
+            scale = np.maximum(1.0, np.linalg.norm(jac[k], axis=0))
+            err = np.abs(fd[k] - jac[k]).max(axis=0) / scale
+            assert err.max() < 1e-6, (kind, k, err.max(), base[k].value)
+
+
+def test_box_straight_below_the_camera(computers) -> None:
+    comp = computers["4dof"]
+    c = comp.robot.camera_position
+    est = _estimate(PAPER_Q, np.eye(3), c + np.array([0.0, 0.0, 1.2]), np.eye(3))
+    o = comp.compute(est)
+    assert o["camera_centring"].value[0] == pytest.approx(0.0, abs=1e-12)
+    assert o["camera_distance"].value[0] == pytest.approx(0.0, abs=1e-12)
+    assert o["camera_height_lower"].value[0] == pytest.approx(1.2)
+    assert o["camera_height_upper"].value[0] == pytest.approx(1.2)
+    # heave down by w brings the camera closer: dh/dt = -w
+    assert o["camera_height_lower"].jacobian[0, 7 + 2] == pytest.approx(-1.0)
+    # tilted vehicle: the vertical distance uses the world vertical
+    rot = pin.exp3(np.array([0.2, 0.0, 0.0]))
+    est = _estimate(PAPER_Q, rot, rot.T @ [0.0, 0.0, 1.2] + c, np.eye(3))
+    o = comp.compute(est)
+    assert o["camera_distance"].value[0] == pytest.approx(0.0, abs=1e-12)
+    assert o["camera_height_upper"].value[0] == pytest.approx(1.2)
+    assert o["camera_centring"].value[0] == pytest.approx(0.2)
+
+
+def test_known_elbow_angle_and_attitude(computers) -> None:
+    comp = computers["6dof"]
+    for q1 in (0.3, -0.5):
+        q = PAPER_Q.copy()
+        q[0] = q1  # q1 turns the whole arm about the vehicle z axis
+        est = _estimate(q, np.eye(3), [1.0, 0.0, 1.5], np.eye(3))
+        assert comp.compute(est, ["elbow_angle"])["elbow_angle"].value[0] == pytest.approx(abs(q1))
+    rot = pin.exp3(np.array([0.1, -0.2, 0.7]))
+    est = _estimate(PAPER_Q, rot, [1.0, 0.0, 1.5], np.eye(3))
+    phi = comp.compute(est, ["horizontal_attitude"])["horizontal_attitude"].value[0]
+    assert phi == pytest.approx(math.acos(rot[2, 2]))
+
+
+def test_manipulability_from_a_known_jacobian(computers) -> None:
+    comp = computers["4dof"]
+    kin = comp.robot
+    est = _estimate(PAPER_Q, np.eye(3), [1.0, 0.0, 1.5], np.eye(3))
+    mu = comp.compute(est, ["manipulability"])["manipulability"].value[0]
+    ja = kin.arm_jacobian("ee")
+    assert mu == pytest.approx(math.sqrt(np.linalg.det(ja @ ja.T)), rel=1e-12)
+    assert 0.05 < mu < 0.08  # the paper's posture sits in the activation band
+
+
+def test_ee_at_the_grasp_target_gives_zero_errors(computers) -> None:
+    comp = computers["4dof"]
+    kin = comp.robot
+    kin.update(PAPER_Q, np.array([1.0, 0.0, 0.0, 0.0]))
+    ree, pee = kin.site_rotation("ee"), kin.site_position("ee")
+    offset = np.array(comp.params.grasp_offset)
+    est = _estimate(PAPER_Q, np.eye(3), pee - ree @ offset, ree)
+    o = comp.compute(est, ["ee_position", "ee_attitude", "vehicle_motion"])
+    np.testing.assert_allclose(o["ee_position"].value, 0.0, atol=1e-12)
+    np.testing.assert_allclose(o["ee_attitude"].value, 0.0, atol=1e-12)
+    np.testing.assert_array_equal(o["vehicle_motion"].value, np.zeros(4))
+    np.testing.assert_array_equal(o["vehicle_motion"].jacobian[:, 7:], np.eye(4))
+    np.testing.assert_array_equal(o["vehicle_motion"].jacobian[:, :7], 0.0)
+
+
+def test_degenerate_geometry_is_finite(computers) -> None:
+    comp = computers["6dof"]
+    kin = comp.robot
+    names = comp.available()
+    cases = [
+        # object exactly at the camera; stretched, singular arm
+        _estimate(np.zeros(7), np.eye(3), kin.camera_position, np.eye(3)),
+        # elbow right above the arm base (projected vector of zero length)
+        _estimate(
+            [0.0, math.atan2(0.1455, 0.4315), 0, -1.0, 0, 0.5, 0],
+            np.eye(3),
+            [1.0, 0.0, 1.5],
+            np.eye(3),
+        ),
+        # attitude error of exactly pi, vehicle upside down
+        _estimate(
+            PAPER_Q,
+            pin.exp3(np.array([np.pi, 0, 0])),
+            [1.0, 0.0, 1.5],
+            pin.exp3(np.array([0.0, np.pi, 0.0])),
+        ),
+    ]
+    for est in cases:
+        for name, o in comp.compute(est, names).items():
+            assert np.isfinite(o.value).all() and np.isfinite(o.jacobian).all(), name
+
+
+def test_fast_path_equals_validated_construction() -> None:
+    rng = np.random.default_rng(5)
+    fast = ObjectiveComputer(RobotKinematics("6dof"), fast=True)
+    slow = ObjectiveComputer(RobotKinematics("6dof"), fast=False)
+    for _ in range(3):
+        est = _random_estimate(rng, fast.robot, "random")
+        a, b = fast.compute(est), slow.compute(est)
+        assert list(a) == list(b)
+        for k in a:
+            assert isinstance(a[k], Objective)
+            for f in ("name", "kind", "bound", "band", "gain", "unit"):
+                assert getattr(a[k], f) == getattr(b[k], f)
+            np.testing.assert_array_equal(a[k].value, b[k].value)
+            np.testing.assert_array_equal(a[k].jacobian, b[k].jacobian)
+
+
+def test_objective_kinds_bounds_and_units(computers) -> None:
+    o = computers["4dof"].compute(
+        _estimate(PAPER_Q, np.eye(3), [0.35, 1.0, 1.75], np.eye(3)), ALL_4DOF
+    )
+    assert o["joint_limit_q4_upper"].kind == "upper"
+    assert o["joint_limit_q4_upper"].bound == pytest.approx(0.01 - 0.05)
+    assert o["joint_limit_q1_lower"].bound == pytest.approx(-2.9 + 0.05)
+    assert (o["manipulability"].bound, o["manipulability"].band) == (0.05, 0.03)
+    assert o["ee_position"].m == 3 and o["ee_position"].kind == "equality"
+    assert all(v.jacobian.shape[1] == 11 for v in o.values())
+    for name in ("manipulability", "elbow_angle", "occlusion_l"):
+        np.testing.assert_array_equal(o[name].jacobian[:, 7:], 0.0)  # arm only
+    for name in ("camera_centring", "camera_distance", "camera_height_lower"):
+        np.testing.assert_array_equal(o[name].jacobian[:, :7], 0.0)  # vehicle only
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"manipulability_band": 0.0}, "manipulability_band must be > 0"),
+        ({"camera_height_band": -1.0}, "camera_height_band"),
+        ({"manipulability_min": -0.1}, "manipulability_min"),
+        ({"camera_centring_max": 4.0}, r"\[0, pi\]"),
+        ({"elbow_angle_max": -0.1}, r"\[0, pi\]"),
+        ({"camera_height_min": 1.5, "camera_height_max": 1.0}, "camera_height_min"),
+        ({"camera_height_min": 1.0, "camera_height_max": 1.2}, "bands overlap"),
+        ({"joint_limit_margin": -0.1}, "outside"),
+        ({"gain_camera": -1.0}, "gain_camera"),
+        ({"grasp_offset": (0.0, 0.0)}, "grasp_offset"),
+        ({"camera_distance_max": float("nan")}, "finite"),
+    ],
+)
+def test_bad_parameters_are_rejected(kwargs, match: str) -> None:
+    with pytest.raises(ObjectiveError, match=match):
+        ObjectiveParams(**kwargs)
+
+
+def test_joint_bounds_outside_the_range_are_rejected() -> None:
+    kin = RobotKinematics()
+    with pytest.raises(ObjectiveError, match="outside its range"):
+        ObjectiveComputer(kin, ObjectiveParams(joint_upper_bounds=(3.0,) * 7))
+    with pytest.raises(ObjectiveError, match="overlap"):
+        ObjectiveComputer(kin, ObjectiveParams(joint_limit_margin=1.4))
+
+
+def test_unknown_or_unavailable_objectives_are_rejected(computers) -> None:
+    est = _estimate(PAPER_Q, np.eye(3), [1.0, 0.0, 1.5], np.eye(3))
+    with pytest.raises(ObjectiveError, match="available"):
+        computers["4dof"].compute(est, ["manipulabilty"])
+    with pytest.raises(ObjectiveError, match="6dof"):
+        computers["4dof"].compute(est, ["horizontal_attitude"])
+
+
+def test_defaults_table_covers_every_objective_family() -> None:
+    table = objective_defaults_table()
+    names = {r["name"] for r in table}
+    assert {"manipulability", "camera_centring", "ee_attitude", "vehicle_motion"} <= names
+    for r in table:
+        assert set(r) == {"name", "paper", "kind", "bound", "band", "gain", "unit", "source"}
+        assert r["source"].startswith(("paper", "ours"))
