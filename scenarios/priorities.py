@@ -282,6 +282,7 @@ class StackBuilder:
         self._objectives = frozenset(self.priorities.objective_names())
         self._dofs = np.array(robot.vehicle_dofs, dtype=np.intp)
         self._level_templates: dict[str, dict[str, Any]] = {}
+        self._members = tuple((x, LEVEL_OBJECTIVES[x]) for x in self._levels)
 
     def build_objectives(self, estimate: Estimate) -> dict[str, Objective]:
         """All objectives the orderings use, ``{name: Objective}``."""
@@ -303,10 +304,9 @@ class StackBuilder:
     def build_levels(self, estimate: Estimate) -> dict[str, Level]:
         """``{level name: Level}`` for every level of the orderings."""
         objs = self.build_objectives(estimate)
-        return {
-            name: self._level(name, tuple(objs[o] for o in LEVEL_OBJECTIVES[name]))
-            for name in self._levels
-        }
+        get = objs.__getitem__
+        make = self._level
+        return {name: make(name, tuple(map(get, members))) for name, members in self._members}
 
     def build(
         self,

@@ -248,7 +248,7 @@ class RobotKinematics:
         self.q = qf[_NQ_FF:].copy()
         pin.computeJointJacobians(self.model, self.data, qf)
         pin.updateFramePlacements(self.model, self.data)
-        w, x, y, z = (float(c) for c in vehicle_quat)
+        w, x, y, z = np.asarray(vehicle_quat, dtype=float).tolist()
         n2 = w * w + x * x + y * y + z * z
         if not (n2 > 0.0 and math.isfinite(n2)):
             raise ValueError(f"vehicle quaternion {vehicle_quat!r} is zero or not finite")
