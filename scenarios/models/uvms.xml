@@ -24,7 +24,10 @@
     arm links: gravcomp 0.8 (an arm of mean density 1250 kg/m^3, nearly neutral);
     foam: gravcomp g_b with 5 g_b = 1.01 M - 0.8 * 25 = 151.7  ->  g_b = 30.34.
   The centre of buoyancy above the centre of mass gives passive roll and pitch stability
-  (the 4-DOF variant has no roll and pitch actuators).
+  (the 4-DOF variant has no roll and pitch actuators). It sits 0.028 m forward of the hull's
+  centre of mass so that the vehicle floats level with the arm in its home posture (the
+  arm's net weight, 0.2 * 25 kg at x = 0.83 m, is balanced by the net foam lift of
+  (30.34 - 1) * 5 kg at x = 0.028 m): a vehicle is trimmed by ballast before a dive.
 
   Arm: a public stand-in of the same lineage as the TRIDENT arm (joint limits of the MARIS
   arm, see the README's known limitations). Its forward kinematics is the chain
@@ -58,7 +61,11 @@
       </default>
       <default class="link">
         <geom type="capsule" size="0.045" rgba="0.7 0.72 0.75 1"/>
-        <joint type="hinge" damping="2.0" armature="0.05" limited="true"/>
+        <!-- armature: reflected rotor inertia of a geared joint drive (0.5 kg m^2, e.g. a
+             2e-5 kg m^2 rotor through a 160:1 gear). It also keeps kv * dt / I below 2 for
+             the wrist links, so the velocity servos (kv 300) stay stable at dt = 2 ms when
+             their force saturates (MuJoCo then treats the actuator explicitly). -->
+        <joint type="hinge" damping="2.0" armature="0.5" limited="true"/>
       </default>
     </default>
   </default>
@@ -83,7 +90,7 @@
       <site name="camera" pos="0.45 0.25 0.45" size="0.02" rgba="0 1 1 1"/>
       <camera name="camera" pos="0.45 0.25 0.45" xyaxes="0 1 0 1 0 0" fovy="70"/>
       <!-- syntactic foam at the centre of buoyancy: carries the buoyancy force -->
-      <body name="buoyancy" pos="0 0 -0.10">
+      <body name="buoyancy" pos="0.028 0 -0.10" gravcomp="30.34">
         <inertial pos="0 0 0" mass="5" diaginertia="0.01 0.01 0.01"/>
         <site name="buoyancy_centre" pos="0 0 0" size="0.02" rgba="0 0 1 1"/>
       </body>
