@@ -245,20 +245,31 @@ class Stack:
         return self.n_arm + self.n_vehicle
 
     def all_levels(self) -> tuple[Level, ...]:
-        """Distinct levels of every ordering the Stack carries."""
-        seen: dict[int, Level] = {}
-        for group in (self.levels, self.arm_levels or (), self.vehicle_levels or ()):
-            for lv in group:
-                seen.setdefault(id(lv), lv)
-        return tuple(seen.values())
+        """Distinct levels of every ordering the Stack carries (computed once)."""
+        cached = self.__dict__.get("_all_levels")
+        if cached is not None:
+            return cached  # type: ignore[no-any-return]
+        seen: dict[int, Level] = {id(lv): lv for lv in self.levels}
+        for group in (self.arm_levels, self.vehicle_levels):
+            if group:
+                for lv in group:
+                    seen.setdefault(id(lv), lv)
+        out = tuple(seen.values())
+        object.__setattr__(self, "_all_levels", out)
+        return out
 
     def objectives(self) -> tuple[Objective, ...]:
-        """Distinct objectives of every ordering, in first-seen order."""
+        """Distinct objectives of every ordering, in first-seen order (computed once)."""
+        cached = self.__dict__.get("_objectives")
+        if cached is not None:
+            return cached  # type: ignore[no-any-return]
         seen: dict[int, Objective] = {}
         for lv in self.all_levels():
             for o in lv.objectives:
                 seen.setdefault(id(o), o)
-        return tuple(seen.values())
+        out = tuple(seen.values())
+        object.__setattr__(self, "_objectives", out)
+        return out
 
     def check(self) -> None:
         """Raise ContractError on a wrong shape, a NaN/inf entry or an inconsistent size."""
@@ -272,7 +283,7 @@ class Stack:
         if not self.levels:
             raise ContractError("stack: no levels")
         for attr in ("v_measured", "v_held"):
-            x = getattr(self, attr)
+            x = np.asarray(getattr(self, attr))
             if x.shape != (self.n_vehicle,):
                 raise ContractError(
                     f"stack: {attr} has shape {x.shape}, expected ({self.n_vehicle},)"
@@ -286,7 +297,7 @@ class Stack:
                     f"the stack has n = n_arm + n_vehicle = {n}"
                 )
         parts = [o.value for o in objs] + [o.jacobian.ravel() for o in objs]
-        parts += [self.v_measured, self.v_held]
+        parts += [np.asarray(self.v_measured), np.asarray(self.v_held)]
         if not np.isfinite(np.concatenate(parts)).all():
             bad = [
                 o.name

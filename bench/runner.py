@@ -119,7 +119,7 @@ def _objective_summary(stack: Stack) -> dict[str, float]:
     out: dict[str, float] = {}
     for o in stack.objectives():
         v = o.value
-        out[o.name] = float(v[0]) if o.m == 1 else float(np.linalg.norm(v))
+        out[o.name] = float(v[0]) if len(v) == 1 else math.sqrt(float(v @ v))
     return out
 
 
@@ -147,7 +147,7 @@ def run(spec: RunSpec) -> RunResult:
     Never raises for a method failure: the row's ``status`` is ``failed`` with a reason.
     Configuration errors (unknown names, bad parameters) do raise, before the loop.
     """
-    from scenarios.objectives import StackBuilder
+    from scenarios.priorities import StackBuilder
     from scenarios.world import World
 
     from scenarios.catalog import build_configs, get_scenario
@@ -226,7 +226,9 @@ def run(spec: RunSpec) -> RunResult:
             break
         if vt:
             v_held = np.asarray(cmd.v, dtype=float).copy()
+        tw = time.perf_counter()
         truth = world.truth()
+        t_world += time.perf_counter() - tw
         row: dict[str, Any] = {"time": world.time, "vehicle_tick": vt}
         for j, name in enumerate(JOINTS):
             row[f"q/{name}"] = float(truth.q[j])
@@ -302,11 +304,16 @@ def run(spec: RunSpec) -> RunResult:
 
 
 def _grasp_rot(params: Any) -> np.ndarray:
-    """Rotation of the grasp frame in the object frame (identity unless configured)."""
-    rot = getattr(params, "grasp_rotation", None)
-    return np.eye(3) if rot is None else np.asarray(rot, dtype=float)
+    """Rotation of the grasp frame in the object frame (from its rotation vector)."""
+    w = np.asarray(getattr(params, "grasp_rotation", (0.0, 0.0, 0.0)), dtype=float)
+    th = float(np.linalg.norm(w))
+    if th < 1e-12:
+        return np.eye(3)
+    k = w / th
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(th) * kx + (1.0 - math.cos(th)) * (kx @ kx)
 
 
 def _grasp_world(truth: Any, params: Any) -> np.ndarray:
-    off = np.asarray(getattr(params, "grasp_offset", (0.0, 0.0, -0.085)), dtype=float)
+    off = np.asarray(getattr(params, "grasp_offset", (0.0, 0.0, -0.125)), dtype=float)
     return truth.object_position + truth.object_rotation @ off

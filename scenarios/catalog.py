@@ -98,7 +98,7 @@ class Scenario:
 RANGES: dict[str, tuple[float, float]] = {
     "current.mean_speed": (0.0, 1.0),  # [m/s] sea current mean speed
     "current.sigma": (0.0, 0.5),  # [m/s] Gauss-Markov standard deviation
-    "vision_rate": (0.1, 50.0),  # [Hz]
+    "vision_rate": (0.1, 1000.0),  # [Hz]
     "arm_rate": (10.0, 1000.0),  # [Hz]
     "vehicle_rate": (1.0, 1000.0),  # [Hz]
 }
@@ -142,13 +142,21 @@ def _check_ranges(name: str, over: Mapping[str, Any]) -> None:
 
 # --- the catalog ------------------------------------------------------------------------
 
+START_POSTURE = (0.0, 1.1, 0.0, -1.7, 0.0, 0.6, 0.0)
+"""Arm start posture [rad] of the paper-like scenarios: tool pointing straight down, grasp
+frame 0.63 m ahead of and 1.64 m below the vehicle origin, manipulability 0.097 (above the
+0.08 activation start, so alpha_mu = 0 at the start as in the paper's section 6)."""
+
 IDEAL_SENSING: dict[str, Any] = {
+    "q_start": START_POSTURE,
+    "vision_rate": 100.0,
     "vision.ideal": True,
     "navigation.ideal": True,
     "current.enabled": False,
     "tracking.enabled": False,
 }
-"""Ideal vision and navigation, no disturbances (the paper's simulation, section 6)."""
+"""Ideal vision (at the arm rate) and navigation (10 Hz), no disturbances: the paper's
+simulation (section 6), where the only multi-rate effect is the 10 Hz vehicle feedback."""
 
 
 def _random_start(rng: np.random.Generator) -> dict[str, Any]:
@@ -203,6 +211,7 @@ register_scenario(
         duration=60.0,
         world={
             "variant": "4dof",
+            "q_start": START_POSTURE,
             "vision.ideal": False,
             "vision.occlusion_blocks": False,
             "vision.on_loss": "hold",
@@ -222,6 +231,7 @@ register_scenario(
         duration=60.0,
         world={
             "variant": "4dof",
+            "q_start": START_POSTURE,
             "vision.ideal": False,
             "vision.occlusion_blocks": True,
             "vision.on_loss": "odometry",
@@ -287,11 +297,18 @@ for _hz in (50, 100, 200, 400):
     register_scenario(
         Scenario(
             name=f"continuity_{_hz}hz",
-            description=f"paper_sim with ideal sensing and the arm controlled at {_hz} Hz "
-            "(vehicle at 10 Hz)",
+            description=f"paper_sim with ideal sensing at the control rate and the arm controlled "
+            f"at {_hz} Hz (vehicle at 10 Hz; physics at 400 Hz so every rate divides it)",
             tags=("continuity",),
             duration=60.0,
-            world={**IDEAL_SENSING, "arm_rate": float(_hz), "encoder_rate": float(_hz)},
+            world={
+                **IDEAL_SENSING,
+                "physics_dt": 0.0025,
+                "arm_rate": float(_hz),
+                "encoder_rate": float(_hz),
+                "nav_rate": float(_hz),
+                "vision_rate": float(_hz),
+            },
         )
     )
 register_scenario(
@@ -310,6 +327,7 @@ register_scenario(
         tags=("smoke",),
         duration=3.0,
         world={
+            "q_start": START_POSTURE,
             "vision.ideal": False,
             "vision.on_loss": "odometry",
             "navigation.ideal": False,
@@ -380,5 +398,5 @@ def build_configs(scenario: Scenario, seed: int) -> tuple[Any, Any, Any]:
     _check_ranges(scenario.name, over)
     wcfg = apply_overrides(WorldConfig(), over, "world")
     params = apply_overrides(ObjectiveParams(), flatten(scenario.objectives), "objectives")
-    prio = Priorities.for_variant(wcfg.variant, **dict(scenario.priorities))
+    prio = Priorities.from_config(dict(scenario.priorities) or None, wcfg.variant)
     return wcfg, params, prio

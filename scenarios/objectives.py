@@ -135,20 +135,25 @@ class ObjectiveParams:
         camera_centring_max: xi_M of eq. (7) [rad]. Ours: 0.4 rad (23 deg), well inside the
             35 deg half field of view, so a centred object stays seen under noise.
         camera_centring_band: [rad]. Ours: 0.2 rad (activation from 11.5 deg).
-        camera_distance_max: d_M of eq. (8) [m]. Ours: 0.4 m, about the horizontal reach of
-            the arm from its base when grasping below the camera.
+        camera_distance_max: d_M of eq. (8) [m]. Ours: 0.6 m. In the start posture the grasp
+            point is about 0.3 m horizontally from the camera (camera 0.1 m aft and 0.25 m to
+            starboard of the arm base); 0.6 m leaves the arm room to extend while the object
+            stays well inside the view cone.
         camera_distance_band: [m]. Ours: 0.2 m.
         camera_height_min: h_m of eq. (9) [m]. Ours: 0.8 m (the arm comfortably reaches the
             grasp point 0.7-1.2 m below the camera; closer, the object fills the image).
-        camera_height_max: h_M of eq. (9) [m]. Ours: 1.4 m (beyond, the grasp point is out of
-            the arm's comfortable reach; the paper starts 1.3 m above the box centre).
+        camera_height_max: h_M of eq. (9) [m]. Ours: 1.5 m (beyond, the grasp point is out of
+            the arm's comfortable reach; the paper starts 1.3 m above the box centre and the
+            grasp itself happens about 1.28 m above it, outside the 1.35 m activation start).
         camera_height_band: [m] of both height objectives. Ours: 0.15 m.
         gain_camera: [1/s] of camera centring, distance and height. Ours: 0.5.
         horizontal_attitude_max: phi_m of eq. (10) [rad]. Ours: 0.15 rad (8.6 deg).
         horizontal_attitude_band: [rad]. Ours: 0.1 rad (activation from 2.9 deg).
         gain_horizontal_attitude: [1/s]. Ours: 0.5.
-        grasp_offset: (3,) grasp target in the object frame [m]. Ours: (0, 0, -0.085), the
-            ``grasp`` site of ``environment.xml`` (0.085 m above the box centre; z is down).
+        grasp_offset: (3,) grasp target in the object frame [m]. Ours: (0, 0, -0.125), the
+            ``grasp`` site of ``environment.xml``: the pre-grasp pose where the grasp frame
+            (the palm) is 0.06 m above the box top and the fingertips, 0.05 m beyond it, are
+            1 cm above the box (z is down). The grasp itself is the hand's job (section 1).
         grasp_rotation: (3,) rotation vector of the grasp frame in the object frame [rad].
             Ours: zero, the ``grasp`` site's orientation (hand z along the object's z, i.e.
             approaching from above).
@@ -180,16 +185,16 @@ class ObjectiveParams:
     gain_occlusion: float = 0.5
     camera_centring_max: float = 0.4
     camera_centring_band: float = 0.2
-    camera_distance_max: float = 0.4
+    camera_distance_max: float = 0.6
     camera_distance_band: float = 0.2
     camera_height_min: float = 0.8
-    camera_height_max: float = 1.4
+    camera_height_max: float = 1.5
     camera_height_band: float = 0.15
     gain_camera: float = 0.5
     horizontal_attitude_max: float = 0.15
     horizontal_attitude_band: float = 0.1
     gain_horizontal_attitude: float = 0.5
-    grasp_offset: tuple[float, float, float] = (0.0, 0.0, -0.085)
+    grasp_offset: tuple[float, float, float] = (0.0, 0.0, -0.125)
     grasp_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gain_ee_position: float = 0.5
     gain_ee_attitude: float = 0.5

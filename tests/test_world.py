@@ -154,7 +154,7 @@ def test_start_pose_object_placement_and_added_mass_change_the_model() -> None:
     ro = truth.object_rotation
     assert math.atan2(ro[1, 0], ro[0, 0]) == pytest.approx(0.4)
     grasp, _ = world.site_pose("grasp")
-    np.testing.assert_allclose(grasp, [3.0, 1.5, 4.75 - 0.085])
+    np.testing.assert_allclose(grasp, [3.0, 1.5, 4.75 - 0.125])
     floor = world.model.geom("seafloor")
     assert floor.pos[2] == pytest.approx(4.815)
     np.testing.assert_allclose(world.model.dof_armature[0:6], [60, 60, 60, 5, 6, 7])

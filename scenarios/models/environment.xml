@@ -22,7 +22,7 @@
       <geom name="box" type="box" size="0.20 0.075 0.065" rgba="0.05 0.05 0.05 1" mass="5"
             contype="1" conaffinity="2" group="0"/>
       <site name="object" pos="0 0 0" size="0.02" rgba="1 0 0 1"/>
-      <site name="grasp" pos="0 0 -0.085" size="0.02" rgba="0 1 0 1"/>
+      <site name="grasp" pos="0 0 -0.125" size="0.02" rgba="0 1 0 1"/>
     </body>
     <camera name="overview" pos="-1.0 -2.5 1.5" xyaxes="0.8 -0.6 0 -0.25 -0.33 -0.91" fovy="55"/>
   </worldbody>
