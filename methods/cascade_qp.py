@@ -1,0 +1,541 @@
+"""Cascaded QPs after Kanoun, Lamiraux and Wieber (2011): one QP per level, optima frozen.
+
+For each level k = 1..L in priority order, with the level's equality rows ``A y = b``
+and rate constraints ``l <= C y <= u`` from :mod:`methods._qp_formulation`::
+
+    min_{y, w}  ||A y - b||^2 + ||w||^2 + eps ||y||^2
+    s.t.        l <= C y - w <= u               this level: inequality rows with slacks w
+                E y = e                         earlier equality rows at their optimum
+                fl <= F y <= fu                 earlier inequality rows, relaxed by their
+                                                optimal slacks
+
+then freeze the optimum (:func:`methods._qp_formulation.freeze_level`): the equality rows
+at their achieved values (ref plus optimal slack), the inequality bounds widened to include
+the achieved ``C y*``. Kanoun's slack formulation keeps every QP feasible by construction
+and avoids the degeneracy of accumulating active bounds as equalities. The final y is that
+of the last non-empty level. ``eps`` (``regularization``, default 1e-10) keeps each QP
+strictly convex and makes the answer close to minimum-norm where the hierarchy leaves
+freedom.
+
+Back-ends, all through the solvers' own APIs:
+
+* ``cascade_qp.proxsuite`` (and its alias ``cascade_qp``): one persistent
+  ``proxsuite.proxqp.dense.QP`` per level, re-``init``-ed when its dimensions change and
+  otherwise ``update``-d and warm-started from the previous tick's result.
+* ``cascade_qp.osqp``: one persistent ``osqp.OSQP`` per level with a dense sparsity
+  pattern (explicit zeros), so that a level whose dimensions are unchanged is ``update``-d
+  (``Px``, ``Ax``, ``q``, ``l``, ``u``) and warm-started; OSQP is first-order: tolerances 1e-7
+  by default, polishing available (off by default, see ``polishing``).
+* ``cascade_qp.cvxpy``: the modelling reference; one DPP-compiled cvxpy Problem per level
+  and constraint structure, with Parameters for every matrix and vector, solved by Clarabel
+  (or another installed conic/QP solver).
+
+Every cascade QP is feasible and bounded by construction, so the solvers' infeasibility
+detection is tightened (1e-12) against false reports on degenerate frozen sets; a
+warm-started solve that fails is retried cold once. A solver status other than solved, or
+non-finite output, returns ``Command.failure(stack, reason)``.
+
+After the last level an extra QP ``min ||y||^2`` over the optimal set of all levels
+(``minimum_norm=True``) makes y the minimum-norm lexicographic optimum, as DAQP's final
+step and the exact pseudo-inverse give.
+
+Run ``python -m methods.cascade_qp`` for the solve times of the QP methods on the
+paper-like random stack.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from bench.contract import Array, Command, Method, Stack
+from bench.registry import register_method
+from methods._qp_formulation import (
+    INEQUALITY_BOUNDS,
+    INEQUALITY_INCLUSIONS,
+    FormulationOptions,
+    Frozen,
+    LevelTask,
+    build_cascade_qp,
+    build_tasks,
+    check_choice,
+    check_positive,
+    find_bad_numbers,
+    freeze_level,
+)
+
+FAMILY = "cascaded QPs"
+
+
+class _Cascade(Method):
+    """Shared driver: build the tasks, solve level by level, freeze each optimum.
+
+    Args:
+        inequality_bound: ``"hard"`` (default) or ``"activation"``: the bound b of the rate
+            constraint ``J y >= -gamma (sigma - b)`` (lower) / ``<=`` (upper).
+        inequality_inclusion: ``"always"`` (default) or ``"in_band"``: which inequality rows
+            enter the QPs.
+        regularization: eps of ``eps ||y||^2`` in every level's cost (default 1e-10)
+            [dimensionless].
+        minimum_norm: after the last level, solve ``min ||y||^2`` over the optimal set of
+            all levels (default True), so that y is the minimum-norm lexicographic optimum
+            (as DAQP's final step and the exact pseudo-inverse give) rather than a point
+            picked by the tiny eps, which solver tolerances cannot resolve. Costs one QP.
+    """
+
+    def __init__(
+        self,
+        inequality_bound: str = "hard",
+        inequality_inclusion: str = "always",
+        regularization: float = 1e-10,
+        minimum_norm: bool = True,
+        **params: Any,
+    ) -> None:
+        super().__init__(**params)
+        if not isinstance(minimum_norm, bool):
+            raise ValueError(f"minimum_norm must be True or False, got {minimum_norm!r}")
+        self.minimum_norm = minimum_norm
+        self._final = False
+        check_choice("inequality_bound", inequality_bound, INEQUALITY_BOUNDS)
+        check_choice("inequality_inclusion", inequality_inclusion, INEQUALITY_INCLUSIONS)
+        self.options = FormulationOptions(inequality_bound, inequality_inclusion)
+        self.regularization = check_positive("regularization", regularization, allow_zero=True)
+
+    def setup(self, stack: Stack) -> None:
+        """Create the per-level solver objects on the first stack (untimed)."""
+        self.solve(stack)
+
+    def build(self, stack: Stack) -> list[LevelTask]:
+        """The level tasks of this stack (inspectable without solving)."""
+        return build_tasks(stack, self.options)
+
+    def _solve_level(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Array | None, str]:
+        """Solve level k; return (y, "") or (None, reason)."""
+        raise NotImplementedError
+
+    def solve(self, stack: Stack) -> Command:
+        try:
+            tasks = self.build(stack)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            return Command.failure(stack, f"building the tasks failed: {exc}")
+        bad = find_bad_numbers(tasks)
+        if bad:
+            return Command.failure(stack, bad)
+        n = stack.n
+        y = np.zeros(n)
+        frozen = Frozen.empty(n)
+        solved = 0
+        for k, task in enumerate(tasks):
+            if not task.m:
+                continue
+            try:
+                y_k, reason = self._solve_level(k, task, frozen)
+            except Exception as exc:  # a solver extension raising must not stop the run
+                y_k, reason = None, f"{type(exc).__name__}: {exc}"
+            if y_k is None:
+                return Command.failure(stack, f"level {k} ({task.name!r}): {reason}")
+            if not np.isfinite(y_k).all():
+                return Command.failure(stack, f"level {k} ({task.name!r}): non-finite solution")
+            y = y_k
+            frozen = freeze_level(frozen, task, y)
+            solved += 1
+        if self.minimum_norm and solved:
+            final = LevelTask(
+                name="minimum_norm",
+                A=np.zeros((0, n)),
+                b=np.zeros(0),
+                C=np.zeros((0, n)),
+                l=np.zeros(0),
+                u=np.zeros(0),
+            )
+            self._final = True
+            try:
+                y_k, reason = self._solve_level(len(tasks), final, frozen)
+            except Exception as exc:
+                y_k, reason = None, f"{type(exc).__name__}: {exc}"
+            finally:
+                self._final = False
+            if y_k is None or not np.isfinite(y_k).all():
+                return Command.failure(stack, f"minimum-norm step: {reason or 'non-finite'}")
+            y = y_k
+        return Command.from_y(y, stack.n_arm, {"qp_levels": float(solved)})
+
+    def _eps(self) -> float:
+        """The regularization of the QP being built: 1 in the minimum-norm step."""
+        return 1.0 if self._final else self.regularization
+
+
+@register_method(
+    "cascade_qp.proxsuite",
+    family=FAMILY,
+    description="Kanoun 2011 cascade of slack QPs, proxsuite dense, warm-started per level",
+    requires=("proxsuite",),
+)
+class CascadeQpProxsuite(_Cascade):
+    """Kanoun cascade with persistent warm-started proxsuite dense QPs (module docstring).
+
+    Args:
+        inequality_bound, inequality_inclusion, regularization, minimum_norm: see
+            :class:`_Cascade`.
+        eps_abs: proxsuite absolute tolerance (default 1e-9) [rate units].
+        eps_rel: proxsuite relative tolerance (default 0).
+        max_iter: proxsuite iteration limit (default 10000).
+    """
+
+    def __init__(
+        self,
+        inequality_bound: str = "hard",
+        inequality_inclusion: str = "always",
+        regularization: float = 1e-10,
+        minimum_norm: bool = True,
+        eps_abs: float = 1e-9,
+        eps_rel: float = 0.0,
+        max_iter: int = 10000,
+        **params: Any,
+    ) -> None:
+        super().__init__(
+            inequality_bound, inequality_inclusion, regularization, minimum_norm, **params
+        )
+        self.eps_abs = check_positive("eps_abs", eps_abs)
+        self.eps_rel = check_positive("eps_rel", eps_rel, allow_zero=True)
+        if int(max_iter) < 1:
+            raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+        self.max_iter = int(max_iter)
+        self._qps: dict[int, tuple[tuple[int, int, int], Any]] = {}
+
+    def reset(self) -> None:
+        self._qps.clear()
+
+    def _solve_level(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Array | None, str]:
+        import proxsuite
+
+        qp = build_cascade_qp(task, frozen, self._eps())
+        N, n_eq, n_in = qp.H.shape[0], qp.A.shape[0], qp.C.shape[0]
+        A, b = (qp.A, qp.b) if n_eq else (None, None)
+        C, lo, up = (qp.C, qp.l, qp.u) if n_in else (None, None, None)
+        key = (N, n_eq, n_in)
+        entry = self._qps.get(k)
+        solver = None
+        if entry is not None and entry[0] == key:
+            solver = entry[1]
+            solver.update(H=qp.H, g=qp.g, A=A, b=b, C=C, l=lo, u=up)
+            solver.solve()
+            if solver.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                solver = None  # a warm start from a very different tick can fail: go cold
+        if solver is None:
+            solver = proxsuite.proxqp.dense.QP(N, n_eq, n_in)
+            s = solver.settings
+            s.eps_abs = self.eps_abs
+            s.eps_rel = self.eps_rel
+            s.max_iter = self.max_iter
+            s.verbose = False
+            # every cascade QP is feasible and bounded by construction (slacks, eps > 0 or
+            # unit slack weights); proxsuite's default infeasibility thresholds (1e-4)
+            # report false infeasibility on the degenerate frozen sets of conflicting levels
+            s.eps_primal_inf = 1e-12
+            s.eps_dual_inf = 1e-12
+            s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            solver.init(qp.H, qp.g, A, b, C, lo, up)
+            self._qps[k] = (key, solver)
+            solver.solve()
+        status = solver.results.info.status
+        if status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            self._qps.pop(k, None)
+            return None, f"proxsuite status {status.name}"
+        return np.array(solver.results.x[: qp.n_y]), ""
+
+
+@register_method(
+    "cascade_qp",
+    family=FAMILY,
+    description="Kanoun 2011 cascade of slack QPs (alias of cascade_qp.proxsuite)",
+    requires=("proxsuite",),
+)
+class CascadeQp(CascadeQpProxsuite):
+    """Alias of :class:`CascadeQpProxsuite`, the default (fastest accurate) back-end."""
+
+
+def _dense_csc_pattern(
+    rows: int, cols: int, upper: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays of a dense (or dense upper-triangular) CSC pattern, zeros explicit.
+
+    Returns:
+        (indptr, row index, column index); ``M[row, col]`` is the CSC data of a dense M.
+    """
+    if upper:
+        c = np.repeat(np.arange(cols), np.arange(1, cols + 1))
+        r = np.concatenate([np.arange(j + 1) for j in range(cols)])
+        indptr = np.concatenate([[0], np.cumsum(np.arange(1, cols + 1))])
+    else:
+        c = np.repeat(np.arange(cols), rows)
+        r = np.tile(np.arange(rows), cols)
+        indptr = np.arange(cols + 1) * rows
+    return indptr, r, c
+
+
+@register_method(
+    "cascade_qp.osqp",
+    family=FAMILY,
+    description="Kanoun 2011 cascade of slack QPs, OSQP with persistent updated solvers",
+    requires=("osqp", "scipy"),
+)
+class CascadeQpOsqp(_Cascade):
+    """Kanoun cascade with persistent, updated and warm-started OSQP solvers.
+
+    Equality constraints are rows with ``l = u``. A level with no constraint at all gets
+    one free dummy row (OSQP needs m >= 1 for an update-able pattern).
+
+    Args:
+        inequality_bound, inequality_inclusion, regularization, minimum_norm: see
+            :class:`_Cascade`.
+        eps_abs: OSQP absolute tolerance (default 1e-7).
+        eps_rel: OSQP relative tolerance (default 1e-7).
+        polishing: OSQP solution polishing (default False). Polishing recovers a
+            high-accuracy solution once the active set is identified, but OSQP 1.1.3 prints
+            "Polishing not needed ..." to stdout unconditionally whenever no constraint is
+            active, which floods a closed-loop run; the tests turn it on.
+        max_iter: OSQP iteration limit (default 20000).
+    """
+
+    def __init__(
+        self,
+        inequality_bound: str = "hard",
+        inequality_inclusion: str = "always",
+        regularization: float = 1e-10,
+        minimum_norm: bool = True,
+        eps_abs: float = 1e-7,
+        eps_rel: float = 1e-7,
+        polishing: bool = False,
+        max_iter: int = 20000,
+        **params: Any,
+    ) -> None:
+        super().__init__(
+            inequality_bound, inequality_inclusion, regularization, minimum_norm, **params
+        )
+        self.eps_abs = check_positive("eps_abs", eps_abs)
+        self.eps_rel = check_positive("eps_rel", eps_rel, allow_zero=True)
+        if not isinstance(polishing, bool):
+            raise ValueError(f"polishing must be True or False, got {polishing!r}")
+        self.polishing = polishing
+        if int(max_iter) < 1:
+            raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+        self.max_iter = int(max_iter)
+        self._solvers: dict[int, tuple[tuple[int, int], Any, tuple[Array, ...]]] = {}
+
+    def reset(self) -> None:
+        self._solvers.clear()
+
+    def _solve_level(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Array | None, str]:
+        import osqp
+        import scipy.sparse as sp
+
+        qp = build_cascade_qp(task, frozen, self._eps())
+        N = qp.H.shape[0]
+        Acon = np.vstack([qp.A, qp.C])
+        lo = np.concatenate([qp.b, qp.l])
+        up = np.concatenate([qp.b, qp.u])
+        if Acon.shape[0] == 0:
+            Acon = np.zeros((1, N))
+            lo, up = np.array([-math.inf]), np.array([math.inf])
+        M = Acon.shape[0]
+        key = (N, M)
+        entry = self._solvers.get(k)
+        res = None
+        if entry is not None and entry[0] == key:
+            _, solver, (pr, pc, ar, ac) = entry
+            solver.update(q=qp.g, l=lo, u=up, Px=qp.H[pr, pc], Ax=Acon[ar, ac])
+            res = solver.solve(raise_error=False)
+            if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+                res = None  # a warm start from a very different tick can fail: go cold
+        if res is None:
+            p_ptr, pr, pc = _dense_csc_pattern(N, N, upper=True)
+            a_ptr, ar, ac = _dense_csc_pattern(M, N, upper=False)
+            P = sp.csc_matrix((qp.H[pr, pc], pr, p_ptr), shape=(N, N))
+            Am = sp.csc_matrix((Acon[ar, ac], ar, a_ptr), shape=(M, N))
+            solver = osqp.OSQP()
+            solver.setup(
+                P,
+                qp.g,
+                Am,
+                lo,
+                up,
+                verbose=False,
+                eps_abs=self.eps_abs,
+                eps_rel=self.eps_rel,
+                polishing=self.polishing,
+                max_iter=self.max_iter,
+                warm_starting=True,
+                # feasible and bounded by construction: no false infeasibility reports
+                eps_prim_inf=1e-12,
+                eps_dual_inf=1e-12,
+            )
+            self._solvers[k] = (key, solver, (pr, pc, ar, ac))
+            res = solver.solve(raise_error=False)
+        if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+            self._solvers.pop(k, None)
+            return None, f"osqp status {res.info.status!r}"
+        return np.array(res.x[: qp.n_y], dtype=float), ""
+
+
+@register_method(
+    "cascade_qp.cvxpy",
+    family=FAMILY,
+    description="Kanoun 2011 cascade of slack QPs modelled in cvxpy (reference, slow)",
+    requires=("cvxpy",),
+)
+class CascadeQpCvxpy(_Cascade):
+    """Kanoun cascade modelled in cvxpy, one DPP Problem per level and structure.
+
+    The structure of a level (its row counts and which bounds are finite) selects a cached
+    Problem whose Parameters are then set, so a closed loop compiles each level once.
+
+    Args:
+        inequality_bound, inequality_inclusion, regularization, minimum_norm: see
+            :class:`_Cascade`.
+        solver: cvxpy solver name (default ``"CLARABEL"``); must be installed.
+        tolerance: the solver's feasibility and gap tolerances (default 1e-9), passed as
+            ``tol_feas``, ``tol_gap_abs``, ``tol_gap_rel`` to Clarabel and as ``eps_abs``,
+            ``eps_rel`` to OSQP/SCS; other solvers use their defaults.
+    """
+
+    def __init__(
+        self,
+        inequality_bound: str = "hard",
+        inequality_inclusion: str = "always",
+        regularization: float = 1e-10,
+        minimum_norm: bool = True,
+        solver: str = "CLARABEL",
+        tolerance: float = 1e-9,
+        **params: Any,
+    ) -> None:
+        super().__init__(
+            inequality_bound, inequality_inclusion, regularization, minimum_norm, **params
+        )
+        import cvxpy as cp
+
+        self.solver = check_choice("solver", solver, tuple(cp.installed_solvers()))
+        self.tolerance = check_positive("tolerance", tolerance)
+        self._problems: dict[tuple[Any, ...], tuple[Any, Any, dict[str, Any]]] = {}
+
+    def reset(self) -> None:
+        self._problems.clear()
+
+    def _solver_options(self) -> dict[str, float]:
+        t = self.tolerance
+        if self.solver == "CLARABEL":
+            return {"tol_feas": t, "tol_gap_abs": t, "tol_gap_rel": t}
+        if self.solver in ("OSQP", "SCS"):
+            return {"eps_abs": t, "eps_rel": t}
+        return {}
+
+    def _problem(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Any, Any, dict[str, Any]]:
+        import cvxpy as cp
+
+        n = task.A.shape[1]
+        fl_fin = tuple(np.isfinite(frozen.fl).tolist())
+        fu_fin = tuple(np.isfinite(frozen.fu).tolist())
+        l_fin = tuple(np.isfinite(task.l).tolist())
+        u_fin = tuple(np.isfinite(task.u).tolist())
+        key = (k, self._final, n, task.m_eq, frozen.E.shape[0], fl_fin, fu_fin, l_fin, u_fin)
+        if key in self._problems:
+            return self._problems[key]
+        y = cp.Variable(n)
+        par: dict[str, Any] = {}
+        cost = self._eps() * cp.sum_squares(y)
+        if task.m_eq:
+            par["A"] = cp.Parameter((task.m_eq, n))
+            par["b"] = cp.Parameter(task.m_eq)
+            cost = cost + cp.sum_squares(par["A"] @ y - par["b"])
+        cons = []
+        if frozen.E.shape[0]:
+            par["E"] = cp.Parameter(frozen.E.shape)
+            par["e"] = cp.Parameter(frozen.E.shape[0])
+            cons.append(par["E"] @ y == par["e"])
+        for name, fin, sign in (("fl", fl_fin, 1), ("fu", fu_fin, -1)):
+            cnt = sum(fin)
+            if cnt:
+                par["F" + name] = cp.Parameter((cnt, n))
+                par[name] = cp.Parameter(cnt)
+                expr = par["F" + name] @ y
+                cons.append(expr >= par[name] if sign > 0 else expr <= par[name])
+        if task.m_in:
+            w = cp.Variable(task.m_in)
+            cost = cost + cp.sum_squares(w)
+            for name, fin, sign in (("l", l_fin, 1), ("u", u_fin, -1)):
+                idx = [i for i, f in enumerate(fin) if f]
+                if idx:
+                    par["C" + name] = cp.Parameter((len(idx), n))
+                    par[name] = cp.Parameter(len(idx))
+                    expr = par["C" + name] @ y - w[idx]
+                    cons.append(expr >= par[name] if sign > 0 else expr <= par[name])
+        prob = cp.Problem(cp.Minimize(cost), cons)
+        self._problems[key] = (prob, y, par)
+        return prob, y, par
+
+    def _solve_level(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Array | None, str]:
+        import cvxpy as cp
+
+        prob, y, par = self._problem(k, task, frozen)
+        values: dict[str, Array] = {
+            "A": task.A,
+            "b": task.b,
+            "E": frozen.E,
+            "e": frozen.e,
+        }
+        fl_fin, fu_fin = np.isfinite(frozen.fl), np.isfinite(frozen.fu)
+        values |= {"Ffl": frozen.F[fl_fin], "fl": frozen.fl[fl_fin]}
+        values |= {"Ffu": frozen.F[fu_fin], "fu": frozen.fu[fu_fin]}
+        l_fin, u_fin = np.isfinite(task.l), np.isfinite(task.u)
+        values |= {"Cl": task.C[l_fin], "l": task.l[l_fin], "Cu": task.C[u_fin], "u": task.u[u_fin]}
+        for name, p in par.items():
+            p.value = values[name]
+        try:
+            prob.solve(solver=self.solver, **self._solver_options())
+        except cp.error.SolverError as exc:
+            return None, f"cvxpy/{self.solver}: {exc}"
+        if prob.status != cp.OPTIMAL or y.value is None:
+            return None, f"cvxpy/{self.solver} status {prob.status}"
+        return np.asarray(y.value, dtype=float), ""
+
+
+def compute_solve_times(
+    names: tuple[str, ...] = (
+        "hqp_daqp",
+        "cascade_qp.proxsuite",
+        "cascade_qp.osqp",
+        "weighted_qp",
+    ),
+    repeats: int = 300,
+    seed: int = 0,
+) -> dict[str, tuple[float, float]]:
+    """Median and 99th-percentile solve time [s] on the paper-like random stack.
+
+    The methods are timed interleaved (one solve of each per round) in this process, after
+    an untimed ``setup``, on ``random_stack(np.random.default_rng(seed), paper_like_specs())``.
+    """
+    import time
+
+    from bench.registry import make_method
+    from bench.testing import paper_like_specs, random_stack
+
+    stack = random_stack(np.random.default_rng(seed), paper_like_specs())
+    methods = {name: make_method(name) for name in names}
+    for m in methods.values():
+        m.setup(stack)
+    times: dict[str, list[float]] = {name: [] for name in names}
+    for _ in range(repeats):
+        for name, m in methods.items():
+            t0 = time.perf_counter()
+            cmd = m.solve(stack)
+            times[name].append(time.perf_counter() - t0)
+            if not cmd.ok:
+                raise RuntimeError(f"{name} failed on the timing stack: {cmd.reason}")
+    return {name: (float(np.median(t)), float(np.percentile(t, 99))) for name, t in times.items()}
+
+
+if __name__ == "__main__":
+    for _name, (_med, _p99) in compute_solve_times().items():
+        print(f"{_name:24s} median {_med * 1e6:8.1f} us   p99 {_p99 * 1e6:8.1f} us")

@@ -1,0 +1,264 @@
+"""Weighted single QP: every objective in one cost with priority weights, hard joint limits.
+
+What pink and mink do, and what most users run today. With the rows of
+:mod:`methods._qp_formulation` (equality rows ``A_k y = b_k``, rate constraints
+``l_k <= C_k y <= u_k``) and levels k = 0..L-1, highest priority first::
+
+    min_{y, s}  sum_k w_k ||A_k y - b_k||^2  +  sum_{soft rows i} w_k(i) s_i^2  +  lambda ||y||^2
+    s.t.        l_h <= C_h y <= u_h                     hard rows (joint-limit levels)
+                l_i <= C_i y - s_i <= u_i               soft inequality rows
+
+* **Weights** ``w_k = base^(L-1-k)`` (geometric; the last level has weight 1). Default
+  ``base = 10``: with the paper's ten levels the weights span 1e9, about as far as double
+  precision lets the lowest level still move the solution (its cost must stay above the
+  rounding of the top level's, ~1e-16 relative); ``base = 100`` would span 1e18 and the
+  lower levels would vanish in rounding. A larger base approaches strict priority, a
+  smaller one trades priorities off more; no finite base gives strict priorities.
+* **Hard rows**: the inequality rows of the joint-limit levels (``hard_levels``) are hard
+  constraints, as pink's and mink's configuration limits are. Their equality rows (if any)
+  stay weighted costs.
+* **Soft inequalities**: every other inequality is a slack-relaxed rate constraint whose
+  squared violation is weighted by its level's weight. By default only rows in their
+  activation region (sigma inside the band or past the bound, ``inequality_inclusion=
+  "in_band"``) enter, the way a user switches a limit task on near the limit; a row that
+  is not violated costs nothing anyway, so ``"always"`` differs only in QP size.
+* **Damping** ``lambda ||y||^2`` (``damping``, default 1e-6) keeps the QP strictly convex
+  on rank-deficient stacks, like pink's and mink's damping/regularization terms.
+
+Back-ends: ``solver="daqp"`` (default; dense dual active set, ``daqp.solve``) or
+``"proxsuite"`` (dense proxqp, persistent and warm-started). A QP whose hard rows are
+infeasible (rank-deficient joint-limit rows asking for incompatible rates) returns
+``Command.failure``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bench.contract import Array, Command, Method, Stack
+from bench.registry import register_method
+from methods._qp_formulation import (
+    INEQUALITY_BOUNDS,
+    INEQUALITY_INCLUSIONS,
+    DenseQP,
+    FormulationOptions,
+    LevelTask,
+    build_tasks,
+    check_choice,
+    check_positive,
+    find_bad_numbers,
+)
+
+SOLVERS: tuple[str, ...] = ("daqp", "proxsuite")
+_BIG = 1e30
+
+
+def select_hard_levels(stack: Stack, hard_levels: str | tuple[str, ...]) -> list[bool]:
+    """Which levels of ``stack.levels`` have hard inequality rows.
+
+    Args:
+        stack: the Stack.
+        hard_levels: ``"auto"``: levels named ``"joint_limits"`` or whose objectives are all
+            named ``"joint_limit*"``, else the first level when it holds only inequalities
+            (the paper puts the joint limits first); ``"none"``; or a tuple of level names.
+    """
+    levels = stack.levels
+    if hard_levels == "none":
+        return [False] * len(levels)
+    if isinstance(hard_levels, tuple):
+        names = set(hard_levels)
+        return [lv.name in names for lv in levels]
+    flags = [
+        lv.name == "joint_limits" or all(o.name.startswith("joint_limit") for o in lv.objectives)
+        for lv in levels
+    ]
+    if not any(flags) and levels and levels[0].is_inequality:
+        flags[0] = True
+    return flags
+
+
+def build_weighted_qp(
+    tasks: list[LevelTask], hard: list[bool], weights: Array, damping: float
+) -> DenseQP:
+    """The single weighted QP (no equality constraints) over ``x = [y; s]``.
+
+    Args:
+        tasks: the level tasks, highest priority first.
+        hard: per level, True when its inequality rows are hard constraints.
+        weights: (L,) level weights.
+        damping: lambda of ``lambda ||y||^2``.
+
+    Returns:
+        The QP, with ``0.5 x'Hx + g'x`` equal to half the cost above plus a constant.
+    """
+    n = tasks[0].A.shape[1] if tasks else 0
+    soft = [t.m_in if not h else 0 for t, h in zip(tasks, hard, strict=True)]
+    p = sum(soft)
+    N = n + p
+    H = np.zeros((N, N))
+    g = np.zeros(N)
+    Hy = H[:n, :n]
+    Hy.flat[:: n + 1] = damping
+    rows: list[Array] = []
+    lo: list[Array] = []
+    up: list[Array] = []
+    j = n
+    for t, h, w, ps in zip(tasks, hard, weights, soft, strict=True):
+        if t.m_eq:
+            Hy += w * (t.A.T @ t.A)
+            g[:n] -= w * (t.A.T @ t.b)
+        if not t.m_in:
+            continue
+        block = np.zeros((t.m_in, N))
+        block[:, :n] = t.C
+        if not h:
+            block[:, j : j + ps].flat[:: ps + 1] = -1.0
+            H[j : j + ps, j : j + ps].flat[:: ps + 1] = w
+            j += ps
+        rows.append(block)
+        lo.append(t.l)
+        up.append(t.u)
+    C = np.vstack(rows) if rows else np.zeros((0, N))
+    return DenseQP(
+        H=H,
+        g=g,
+        A=np.zeros((0, N)),
+        b=np.zeros(0),
+        C=C,
+        l=np.concatenate(lo) if lo else np.zeros(0),
+        u=np.concatenate(up) if up else np.zeros(0),
+        n_y=n,
+    )
+
+
+@register_method(
+    "weighted_qp",
+    family="weighted QP",
+    description="all objectives in one weighted QP (geometric weights), hard joint limits",
+    requires=("daqp",),
+)
+class WeightedQp(Method):
+    """One weighted QP per tick (module docstring).
+
+    Args:
+        base: geometric weight base, ``w_k = base^(L-1-k)`` (default 10), > 1.
+        damping: lambda of ``lambda ||y||^2`` (default 1e-6) [dimensionless].
+        hard_levels: ``"auto"`` (default), ``"none"`` or a tuple of level names whose
+            inequality rows are hard constraints (see :func:`select_hard_levels`).
+        inequality_bound: ``"hard"`` (default) or ``"activation"``.
+        inequality_inclusion: ``"in_band"`` (default) or ``"always"``; hard rows are always
+            included.
+        solver: ``"daqp"`` (default) or ``"proxsuite"``.
+        tolerance: the solver's primal tolerance (daqp ``primal_tol``, proxsuite
+            ``eps_abs``; default 1e-9).
+    """
+
+    def __init__(
+        self,
+        base: float = 10.0,
+        damping: float = 1e-6,
+        hard_levels: str | tuple[str, ...] = "auto",
+        inequality_bound: str = "hard",
+        inequality_inclusion: str = "in_band",
+        solver: str = "daqp",
+        tolerance: float = 1e-9,
+        **params: Any,
+    ) -> None:
+        super().__init__(**params)
+        self.base = check_positive("base", base)
+        if self.base <= 1.0:
+            raise ValueError(f"base must be > 1 (higher levels weigh more), got {base!r}")
+        self.damping = check_positive("damping", damping)
+        if isinstance(hard_levels, list):
+            hard_levels = tuple(hard_levels)
+        if not isinstance(hard_levels, tuple):
+            check_choice("hard_levels", hard_levels, ("auto", "none"))
+        self.hard_levels = hard_levels
+        check_choice("inequality_bound", inequality_bound, INEQUALITY_BOUNDS)
+        check_choice("inequality_inclusion", inequality_inclusion, INEQUALITY_INCLUSIONS)
+        self.options = FormulationOptions(inequality_bound, inequality_inclusion)
+        self._hard_options = FormulationOptions(inequality_bound, "always")
+        self.solver = check_choice("solver", solver, SOLVERS)
+        self.tolerance = check_positive("tolerance", tolerance)
+        self._prox: tuple[tuple[int, int], Any] | None = None
+
+    def reset(self) -> None:
+        self._prox = None
+
+    def build(self, stack: Stack) -> DenseQP:
+        """The weighted QP of this stack (inspectable without solving).
+
+        Raises:
+            ValueError: on NaN or absurd entries (a stack built with ``validate=False``).
+        """
+        hard = select_hard_levels(stack, self.hard_levels)
+        soft_tasks = build_tasks(stack, self.options)
+        if any(hard) and self.options.inequality_inclusion != "always":
+            hard_tasks = build_tasks(stack, self._hard_options)
+            tasks = [
+                ht if h else st for h, ht, st in zip(hard, hard_tasks, soft_tasks, strict=True)
+            ]
+        else:
+            tasks = soft_tasks
+        bad = find_bad_numbers(tasks)
+        if bad:
+            raise ValueError(bad)
+        L = len(tasks)
+        weights = self.base ** np.arange(L - 1, -1, -1, dtype=float)
+        return build_weighted_qp(tasks, hard, weights, self.damping)
+
+    def solve(self, stack: Stack) -> Command:
+        try:
+            qp = self.build(stack)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            return Command.failure(stack, f"building the weighted QP failed: {exc}")
+        try:
+            x, reason = self._solve_daqp(qp) if self.solver == "daqp" else self._solve_prox(qp)
+        except Exception as exc:  # a solver extension raising must not stop the run
+            x, reason = None, f"{self.solver} raised {type(exc).__name__}: {exc}"
+        if x is None:
+            return Command.failure(stack, reason)
+        y = x[: qp.n_y]
+        if not np.isfinite(y).all():
+            return Command.failure(stack, f"{self.solver} returned non-finite values")
+        return Command.from_y(y, stack.n_arm)
+
+    def _solve_daqp(self, qp: DenseQP) -> tuple[Array | None, str]:
+        import daqp
+
+        bu = np.clip(qp.u, -_BIG, _BIG)
+        bl = np.clip(qp.l, -_BIG, _BIG)
+        sense = np.zeros(qp.C.shape[0], dtype=np.int32)
+        x, _f, flag, _info = daqp.solve(qp.H, qp.g, qp.C, bu, bl, sense, primal_tol=self.tolerance)
+        if flag not in (1, 2):
+            return None, f"daqp exit flag {flag}" + (
+                " (hard rows infeasible)" if flag == -1 else ""
+            )
+        return np.asarray(x, dtype=float), ""
+
+    def _solve_prox(self, qp: DenseQP) -> tuple[Array | None, str]:
+        import proxsuite
+
+        N, n_in = qp.H.shape[0], qp.C.shape[0]
+        C, lo, up = (qp.C, qp.l, qp.u) if n_in else (None, None, None)
+        key = (N, n_in)
+        if self._prox is not None and self._prox[0] == key:
+            solver = self._prox[1]
+            solver.update(H=qp.H, g=qp.g, C=C, l=lo, u=up)
+        else:
+            solver = proxsuite.proxqp.dense.QP(N, 0, n_in)
+            s = solver.settings
+            s.eps_abs = self.tolerance
+            s.eps_rel = 0.0
+            s.verbose = False
+            s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            solver.init(qp.H, qp.g, None, None, C, lo, up)
+            self._prox = (key, solver)
+        solver.solve()
+        status = solver.results.info.status
+        if status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            self._prox = None
+            return None, f"proxsuite status {status.name}"
+        return np.array(solver.results.x), ""

@@ -1,0 +1,227 @@
+"""QP methods: cascade back-ends, DAQP hierarchy, weighted QP (agreement, priority, failure).
+
+Tolerances: equality-only hierarchies are compared with an exact lexicographic
+least-squares reference (null-space projections with exact pinv) at 1e-8 in y, with tight
+solver settings (proxsuite eps_abs 1e-11, OSQP eps 1e-10 with polishing, Clarabel 1e-10).
+With inequalities the per-level residuals are compared at 1e-5 (the weakest of DAQP's
+soft-constraint regularization and OSQP's first-order accuracy).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from bench.contract import Level, Objective, Stack
+from bench.registry import make_method
+from bench.testing import LevelSpec, paper_like_specs, random_stack
+from methods._qp_formulation import build_tasks, level_residuals
+from methods.hqp_daqp import build_hierarchy, compute_equal_norm_rotation, lexicographic_optimum
+
+TIGHT = {
+    "cascade_qp.proxsuite": {"eps_abs": 1e-11, "regularization": 1e-12},
+    "cascade_qp.osqp": {
+        "eps_abs": 1e-10,
+        "eps_rel": 1e-10,
+        "polishing": True,
+        "regularization": 1e-12,
+    },
+    "cascade_qp.cvxpy": {"tolerance": 1e-10, "regularization": 1e-12},
+    "hqp_daqp": {},
+}
+EXACT = list(TIGHT)
+
+
+# OSQP (first order) reaches 1e-10 on equality hierarchies but not on the degenerate
+# frozen sets of conflicting inequality levels: there it runs at 1e-8 with polishing
+OSQP_INEQ = {"eps_abs": 1e-8, "eps_rel": 1e-8, "polishing": True, "regularization": 1e-12}
+
+
+def _method(name: str, inequalities: bool = False):
+    if inequalities and name == "cascade_qp.osqp":
+        return make_method(name, **OSQP_INEQ)
+    if inequalities and name == "cascade_qp.cvxpy":
+        return make_method(name)  # Clarabel at 1e-9: 1e-10 ends "optimal_inaccurate" here
+    return make_method(name, **TIGHT.get(name, {}))
+
+
+def reference_lexicographic(stack: Stack) -> np.ndarray:
+    """Exact min-norm lexicographic least squares of equality levels (null-space recursion)."""
+    n = stack.n
+    y, P = np.zeros(n), np.eye(n)
+    for lv in stack.levels:
+        J = np.vstack([o.jacobian for o in lv.objectives])
+        r = np.concatenate([-o.gain * (o.value - o.bound) for o in lv.objectives])
+        JP = J @ P
+        JPp = np.linalg.pinv(JP)
+        y = y + JPp @ (r - J @ y)
+        P = P - JPp @ JP
+    return y
+
+
+def _random_specs(rng: np.random.Generator) -> list[LevelSpec]:
+    specs = []
+    for i in range(int(rng.integers(2, 6))):
+        rows = int(rng.integers(1, 5))
+        specs.append(
+            LevelSpec(
+                rows=rows,
+                rank=int(rng.integers(0, rows + 1)) if rng.random() < 0.3 else None,
+                kind=str(rng.choice(["equality", "lower", "upper", "mixed"])),
+                conflict_with=int(rng.integers(0, i)) if i and rng.random() < 0.3 else None,
+                activation=str(rng.choice(["random", "active", "band", "inactive"])),
+            )
+        )
+    return specs
+
+
+@pytest.mark.parametrize("name", EXACT)
+def test_equality_hierarchies_match_exact_lexicographic_reference(name: str) -> None:
+    m = _method(name)
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        sizes = [int(s) for s in rng.integers(1, 4, size=int(rng.integers(2, 5)))]
+        stack = random_stack(rng, [LevelSpec(rows=s) for s in sizes])
+        cmd = m.solve(stack)
+        assert cmd.ok, cmd.reason
+        np.testing.assert_allclose(cmd.y, reference_lexicographic(stack), atol=1e-8)
+
+
+def test_back_ends_agree_with_cvxpy_and_daqp_on_inequality_stacks() -> None:
+    warnings.simplefilter("ignore")
+    methods = {n: _method(n, inequalities=True) for n in EXACT}
+    rng = np.random.default_rng(123)
+    for _ in range(12):
+        stack = random_stack(rng, _random_specs(rng))
+        ref = methods["cascade_qp.cvxpy"].solve(stack)
+        assert ref.ok, ref.reason
+        r_ref = level_residuals(stack, ref.y)
+        for name in ("cascade_qp.proxsuite", "cascade_qp.osqp", "hqp_daqp"):
+            cmd = methods[name].solve(stack)
+            assert cmd.ok, f"{name}: {cmd.reason}"
+            np.testing.assert_allclose(level_residuals(stack, cmd.y), r_ref, atol=1e-5)
+
+
+def test_paper_like_stack_gives_the_same_residuals_everywhere() -> None:
+    stack = random_stack(np.random.default_rng(0), paper_like_specs())
+    _, r_ref = lexicographic_optimum(stack)
+    for name in ("cascade_qp.proxsuite", "cascade_qp.osqp", "hqp_daqp"):
+        cmd = _method(name, inequalities=True).solve(stack)
+        assert cmd.ok, cmd.reason
+        np.testing.assert_allclose(level_residuals(stack, cmd.y), r_ref, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["cascade_qp.proxsuite", "cascade_qp.osqp", "hqp_daqp"])
+def test_adding_a_lower_level_never_changes_higher_residuals(name: str) -> None:
+    m = _method(name, inequalities=True)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        specs = _random_specs(rng)
+        stack = random_stack(rng, specs)
+        extra = random_stack(rng, [LevelSpec(rows=4, conflict_with=None)]).levels[0]
+        longer = Stack((*stack.levels, extra), stack.n_arm, stack.n_vehicle, stack.dt)
+        a, b = m.solve(stack), m.solve(longer)
+        assert a.ok and b.ok, (a.reason, b.reason)
+        ra = level_residuals(stack, a.y)
+        rb = level_residuals(longer, b.y)[: len(ra)]
+        np.testing.assert_allclose(rb, ra, atol=1e-5)
+
+
+def test_daqp_own_row_normalization_weighs_rows_differently() -> None:
+    # level 0 fixes y0; level 1 then has two conflicting rows of norms ~1.4 and ~10 in the
+    # remaining freedom: "exact" gives the unweighted optimum, DAQP's own row normalization
+    # a visibly different point
+    l0 = Objective("fix", "equality", np.array([0.0]), [[1.0, 0.0]], gain=1.0)
+    l1 = Objective("eq", "equality", np.array([-1.0, 0.0]), [[1.0, 1.0], [10.0, 1.0]])
+    stack = Stack((Level("A", (l0,)), Level("B", (l1,))), n_arm=1, n_vehicle=1, dt=0.01)
+    exact = make_method("hqp_daqp").solve(stack)
+    raw = make_method("hqp_daqp", row_normalization="daqp").solve(stack)
+    ref = reference_lexicographic(stack)
+    np.testing.assert_allclose(exact.y, ref, atol=1e-7)
+    assert np.abs(raw.y - ref).max() > 1e-2
+
+
+def test_equal_norm_rotation_is_orthogonal_and_equalizes_rows() -> None:
+    A = np.random.default_rng(1).standard_normal((4, 6)) * [[1.0], [3.0], [0.1], [2.0]]
+    Q = compute_equal_norm_rotation(A @ A.T)
+    np.testing.assert_allclose(Q @ Q.T, np.eye(4), atol=1e-12)
+    norms = np.linalg.norm(Q @ A, axis=1)
+    np.testing.assert_allclose(norms, norms[0], rtol=1e-10)
+
+
+def test_hierarchy_is_inspectable_without_solving() -> None:
+    stack = random_stack(np.random.default_rng(0), paper_like_specs())
+    hqp = build_hierarchy(build_tasks(stack), stack.n, 1.0)
+    assert hqp.break_points[-1] == hqp.A.shape[0] == hqp.sense.shape[0]
+    assert len(hqp.levels) == len(stack.levels)
+
+
+def _absurd_stack() -> Stack:
+    big = Objective.__new__(Objective)
+    for k, v in dict(
+        name="nan",
+        kind="equality",
+        value=np.array([np.nan]),
+        jacobian=np.array([[np.inf, 1.0]]),
+        bound=0.0,
+        band=0.0,
+        gain=1.0,
+        unit="",
+    ).items():
+        object.__setattr__(big, k, v)
+    return Stack((Level("L", (big,)),), n_arm=1, n_vehicle=1, dt=0.01, validate=False)
+
+
+@pytest.mark.parametrize("name", [*EXACT, "weighted_qp"])
+def test_absurd_stack_fails_with_a_reason_not_an_exception(name: str) -> None:
+    cmd = make_method(name).solve(_absurd_stack())
+    assert not cmd.ok and cmd.reason
+    assert cmd.qdot.shape == (1,) and cmd.v.shape == (1,)
+
+
+def test_weighted_qp_infeasible_hard_limits_fail_with_a_reason() -> None:
+    row = [[1.0, 0.0]]
+    lo = Objective("joint_limit_lo", "lower", np.array([-1.0]), row, 0.0, 0.1, 1.0)  # y0 >= 1
+    up = Objective("joint_limit_up", "upper", np.array([1.0]), row, 0.0, 0.1, 1.0)  # y0 <= -1
+    stack = Stack((Level("joint_limits", (lo, up)),), n_arm=1, n_vehicle=1, dt=0.01)
+    cmd = make_method("weighted_qp").solve(stack)
+    assert not cmd.ok and "infeasible" in cmd.reason
+
+
+@pytest.mark.parametrize("solver", ["daqp", "proxsuite"])
+def test_weighted_qp_respects_hard_joint_limit_rates(solver: str) -> None:
+    m = make_method("weighted_qp", solver=solver)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        stack = random_stack(rng, paper_like_specs())
+        cmd = m.solve(stack)
+        if not cmd.ok:  # rank-deficient random limit rows can be jointly infeasible
+            assert "infeasible" in cmd.reason
+            continue
+        assert np.isfinite(cmd.y).all()
+        t0 = build_tasks(stack)[0]
+        cy = t0.C @ cmd.y
+        assert (cy >= t0.l - 1e-6).all() and (cy <= t0.u + 1e-6).all()
+
+
+def test_weighted_qp_does_not_keep_strict_priorities() -> None:
+    rng = np.random.default_rng(11)
+    stack = random_stack(rng, [LevelSpec(rows=3), LevelSpec(rows=3, conflict_with=0)])
+    exact = make_method("hqp_daqp").solve(stack)
+    weighted = make_method("weighted_qp").solve(stack)
+    r_exact = level_residuals(stack, exact.y)
+    r_weighted = level_residuals(stack, weighted.y)
+    assert r_exact[0] < 1e-7
+    assert r_weighted[0] > 1e-3  # the lower level pulls the higher one off its optimum
+    assert r_weighted[1] < r_exact[1]
+
+
+def test_invalid_parameters_list_the_options() -> None:
+    with pytest.raises(ValueError, match="daqp"):
+        make_method("weighted_qp", solver="quadprog")
+    with pytest.raises(ValueError, match="exact"):
+        make_method("hqp_daqp", row_normalization="none")
+    with pytest.raises(TypeError):
+        make_method("cascade_qp", bogus=1)
