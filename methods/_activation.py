@@ -1,0 +1,248 @@
+"""Activation functions, reference rates and stack flattening shared by the paper's methods.
+
+Readable numpy reference code (the compiled twins live in :mod:`methods._pinv`) for
+
+* the smooth activation function alpha of an inequality row (paper, section 3.4: "a left or
+  right window sigmoid function starting from the objective threshold"), eq. (19);
+* the error reference rate of eq. (16), ``sigma_dot_ref = -gamma (sigma - sigma_o) beta``,
+  and its zeroed-vector form ``-gamma s`` of eqs. (18)/(43);
+* :func:`flatten_levels`, which turns levels of Objectives into a few contiguous arrays with
+  as few numpy calls as possible (the compiled kernels consume those arrays).
+
+Position convention: ``t = (sigma - bound) / band`` for a lower objective and
+``t = (bound - sigma) / band`` for an upper one, so ``t <= 0`` is at or past the hard bound,
+``0 < t < 1`` is inside the activation band and ``t >= 1`` is on the safe side.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bench.contract import Level
+
+Array = NDArray[np.float64]
+
+KIND_CODES: dict[str, int] = {"equality": 0, "lower": 1, "upper": 2}
+"""Integer codes of the objective kinds in the flattened arrays."""
+
+ACTIVATIONS: tuple[str, ...] = ("cosine", "smoothstep", "binary")
+"""Activation shapes: raised cosine (C^1), cubic smoothstep (C^1), and a binary on/off switch
+(alpha = 1 whenever sigma is past the activation start; discontinuous, kept only to show the
+chattering the paper's smooth activation avoids)."""
+
+REFERENCE_POINTS: tuple[str, ...] = ("activation_start", "bound")
+"""Where the inequality reference rate of eq. (16) points: sigma_o = bound +- band (the start
+of the activation band: the task pushes back as soon as it comes into force) or the hard bound
+itself (the task only holds sigma_dot = 0 inside the band and pushes back once violated)."""
+
+
+def check_choice(param: str, value: object, options: Sequence[str]) -> str:
+    """Return ``value`` if it is one of ``options``, else raise ValueError listing them."""
+    if value not in options:
+        raise ValueError(f"{param}={value!r} is not valid; choose one of {list(options)}")
+    return str(value)
+
+
+def check_positive(param: str, value: object, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float if it is a finite number > 0 (or >= 0), else raise."""
+    try:
+        x = float(value)  # type: ignore[arg-type]  # checked by the except clause
+    except (TypeError, ValueError):
+        raise ValueError(f"{param}={value!r} must be a number") from None
+    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{param}={value!r} must be a finite number {bound}")
+    return x
+
+
+def compute_position(kind: str, value: float, bound: float, band: float) -> float:
+    """Normalized position t of an inequality value in its band (see the module docstring).
+
+    Args:
+        kind: ``"lower"`` or ``"upper"``.
+        value: sigma [objective's unit].
+        bound: hard bound [objective's unit].
+        band: activation band width [objective's unit], > 0.
+
+    Returns:
+        t [1]: <= 0 at/past the bound, 1 at the activation start.
+    """
+    return (value - bound) / band if kind == "lower" else (bound - value) / band
+
+
+def compute_activation(t: float, activation: str = "cosine") -> float:
+    """Activation alpha in [0, 1] of an inequality row at normalized position t (eq. 19).
+
+    alpha = 1 at and past the hard bound (t <= 0), 0 beyond the band on the safe side
+    (t >= 1), and in between
+
+    * ``"cosine"``: ``(1 + cos(pi t)) / 2`` (raised cosine, C^1 at both ends);
+    * ``"smoothstep"``: ``1 - (3 t^2 - 2 t^3)`` (cubic smoothstep, C^1 at both ends);
+    * ``"binary"``: 1 (the task is on wherever it is in force: a discontinuous switch at
+      t = 1).
+
+    Args:
+        t: normalized position [1].
+        activation: one of :data:`ACTIVATIONS`.
+    """
+    if activation == "binary":
+        return 1.0 if t < 1.0 else 0.0
+    if t <= 0.0:
+        return 1.0
+    if t >= 1.0:
+        return 0.0
+    if activation == "cosine":
+        return 0.5 * (1.0 + math.cos(math.pi * t))
+    return 1.0 - t * t * (3.0 - 2.0 * t)
+
+
+def compute_reference_rate(
+    kind: str,
+    value: float,
+    bound: float,
+    band: float,
+    gain: float,
+    reference_point: str = "activation_start",
+) -> float:
+    """Error reference rate of one scalar row, eq. (16).
+
+    ``sigma_dot_ref = -gamma (sigma - sigma_o) beta(sigma)``. Equalities: sigma_o = bound
+    (0 for the zeroed vectors of eqs. 18/43, giving ``-gamma s``) and beta = 1.
+    Inequalities: sigma_o is the activation start (``bound + band`` for lower,
+    ``bound - band`` for upper) or the hard bound (``reference_point="bound"``), and beta is
+    the binary cut that only lets the rate push back toward the safe side: for a lower
+    objective ``gamma * max(0, sigma_o - sigma)``, for an upper one
+    ``-gamma * max(0, sigma - sigma_o)``.
+
+    Args:
+        kind: ``"equality"``, ``"lower"`` or ``"upper"``.
+        value: sigma (or one component of s) [unit].
+        bound: target of an equality or hard bound of an inequality [unit].
+        band: activation band [unit] (ignored for equalities).
+        gain: gamma [1/s].
+        reference_point: one of :data:`REFERENCE_POINTS`.
+
+    Returns:
+        The reference rate [unit/s].
+    """
+    if kind == "equality":
+        return -gain * (value - bound)
+    offset = band if reference_point == "activation_start" else 0.0
+    if kind == "lower":
+        return gain * max(0.0, bound + offset - value)
+    return -gain * max(0.0, value - (bound - offset))
+
+
+def alpha_diagnostics(names: Sequence[str], alpha: Array, keys: dict[str, str]) -> dict[str, float]:
+    """``{"alpha/<name>": alpha}`` (the paper's fig. 6); ``keys`` caches the key strings."""
+    out: dict[str, float] = {}
+    for name, a in zip(names, alpha.tolist(), strict=True):
+        key = keys.get(name)
+        if key is None:
+            key = keys[name] = "alpha/" + name
+        out[key] = a
+    return out
+
+
+class LevelTerms(NamedTuple):
+    """Per-level quantities of the activation-function recursion (numpy reference).
+
+    Attributes:
+        jacobian: (m, n) rows of the level (``n^T H`` or ``H``, eqs. 15/43).
+        alpha: (m,) activations (1 for equality rows), diagonal of A_i (eq. 30).
+        reference: (m,) error reference rates sigma_dot_ref (eq. 16) [unit/s]; the level's
+            zeta_i = alpha * reference (eq. 29).
+    """
+
+    jacobian: Array
+    alpha: Array
+    reference: Array
+
+
+def compute_level_terms(
+    levels: Sequence[Level], activation: str = "cosine", reference_point: str = "activation_start"
+) -> tuple[list[LevelTerms], dict[str, float]]:
+    """Activations and reference rates of every row of every level (eqs. 16, 29, 30).
+
+    Returns:
+        The per-level terms, and ``{"alpha/<name>": alpha}`` for every inequality objective.
+    """
+    terms: list[LevelTerms] = []
+    alphas: dict[str, float] = {}
+    for lv in levels:
+        a: list[float] = []
+        r: list[float] = []
+        for o in lv.objectives:
+            if o.kind == "equality":
+                a.extend([1.0] * o.m)
+                r.extend(-o.gain * (o.value - o.bound))
+                continue
+            sigma = float(o.value[0])
+            alpha = compute_activation(compute_position(o.kind, sigma, o.bound, o.band), activation)
+            a.append(alpha)
+            r.append(
+                compute_reference_rate(o.kind, sigma, o.bound, o.band, o.gain, reference_point)
+            )
+            alphas[f"alpha/{o.name}"] = alpha
+        terms.append(LevelTerms(lv.jacobian, np.array(a), np.array(r)))
+    return terms, alphas
+
+
+class FlatLevels(NamedTuple):
+    """Levels flattened into contiguous arrays for the compiled kernels.
+
+    Attributes:
+        jacobian: (R, n) all rows of all levels, in priority order.
+        value: (R,) all values (sigma, or the components of s).
+        params: (n_obj, 5) per objective: kind code (:data:`KIND_CODES`), bound, band,
+            gain [1/s], number of rows.
+        level_objectives: (L,) number of objectives in each level.
+        inequality_names: names of the inequality objectives, in row order.
+        inequality_rows: (n_ineq,) row index of each inequality objective.
+    """
+
+    jacobian: Array
+    value: Array
+    params: Array
+    level_objectives: NDArray[np.int64]
+    inequality_names: list[str]
+    inequality_rows: NDArray[np.int64]
+
+
+def flatten_levels(levels: Sequence[Level]) -> FlatLevels:
+    """Flatten levels into :class:`FlatLevels` (one Python pass, five numpy calls)."""
+    jacs = []
+    vals = []
+    flat: list[float] = []
+    counts = []
+    names = []
+    ineq_rows = []
+    row = 0
+    codes = KIND_CODES
+    for lv in levels:
+        objs = lv.objectives
+        counts.append(len(objs))
+        for o in objs:
+            v = o.value
+            m = len(v)
+            jacs.append(o.jacobian)
+            vals.append(v)
+            kind = o.kind
+            flat += (codes[kind], o.bound, o.band, o.gain, m)
+            if kind != "equality":
+                names.append(o.name)
+                ineq_rows.append(row)
+            row += m
+    return FlatLevels(
+        np.concatenate(jacs),
+        np.concatenate(vals),
+        np.array(flat).reshape(-1, 5),
+        np.array(counts, dtype=np.int64),
+        names,
+        np.array(ineq_rows, dtype=np.int64),
+    )
