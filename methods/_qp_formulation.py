@@ -218,16 +218,37 @@ def find_bad_numbers(tasks: list[LevelTask]) -> str:
     Infinite bounds of one-sided rate constraints are allowed; anything else non-finite
     or absurdly large (a stack built with ``validate=False``) is reported.
     """
-    for t in tasks:
-        for what, x in (("Jacobian", t.A), ("reference", t.b), ("Jacobian", t.C)):
-            if x.size and not (np.abs(x) < ABSURD).all():
-                return f"level {t.name!r}: non-finite or absurd {what} entries"
-        for x in (t.l, t.u):
-            if x.size and (np.isnan(x).any() or ((np.abs(x) >= ABSURD) & np.isfinite(x)).any()):
-                return f"level {t.name!r}: non-finite or absurd rate bounds"
-        if t.m_in and ((t.l == math.inf) | (t.u == -math.inf)).any():
-            return f"level {t.name!r}: non-finite or absurd rate bounds"
-    return ""
+    if not tasks:
+        return ""
+    mats = np.concatenate([np.concatenate((t.A.ravel(), t.b, t.C.ravel())) for t in tasks])
+    lo = np.concatenate([t.l for t in tasks])
+    up = np.concatenate([t.u for t in tasks])
+    bounds = np.concatenate((lo, up))
+    fine = (
+        (not mats.size or bool(np.abs(mats).max() < ABSURD))
+        and not np.isnan(bounds).any()
+        and not ((np.abs(bounds) >= ABSURD) & np.isfinite(bounds)).any()
+        and not ((lo == math.inf) | (up == -math.inf)).any()
+    )
+    if fine:
+        return ""
+    for t in tasks:  # locate the first offending level for the message
+        if find_bad_numbers_in(t):
+            return f"level {t.name!r}: non-finite or absurd entries (NaN or beyond {ABSURD:g})"
+    return "non-finite or absurd entries"
+
+
+def find_bad_numbers_in(t: LevelTask) -> bool:
+    """True when one task holds NaN or absurd entries (see :func:`find_bad_numbers`)."""
+    for x in (t.A, t.b, t.C):
+        if x.size and not (np.abs(x) < ABSURD).all():
+            return True
+    b = np.concatenate((t.l, t.u))
+    return bool(
+        np.isnan(b).any()
+        or ((np.abs(b) >= ABSURD) & np.isfinite(b)).any()
+        or ((t.l == math.inf) | (t.u == -math.inf)).any()
+    )
 
 
 def level_residuals(
