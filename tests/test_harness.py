@@ -1,0 +1,172 @@
+"""The harness end to end on short runs: outputs, resume, fault isolation, determinism."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bench.executors import LocalExecutor
+from bench.runner import TIMING_COLUMNS, RunSpec, run
+from bench.sweep import SweepConfig, SweepError, run_sweep
+
+HERE = Path(__file__).resolve().parent
+FAULTY = str(HERE / "plugins" / "faulty.py")
+ROOT = HERE.parent
+
+
+def test_smoke_suite_through_the_command_line_writes_every_output(tmp_path):
+    out = tmp_path / "smoke"
+    cmd = [
+        sys.executable,
+        "-m",
+        "bench",
+        "run",
+        "--suite",
+        "smoke",
+        "--duration",
+        "1.0",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    table = pd.read_csv(out / "results.csv")
+    assert set(table["scenario"]) == {"smoke_paper", "smoke_harbour"}
+    assert (out / "results.parquet").exists()
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["machine"]["packages"]["mujoco"]
+    assert "commit" in meta["machine"]
+    traces = list((out / "traces").glob("*.parquet"))
+    assert len(traces) == len(table)
+    report = (out / "report.md").read_text()
+    for m in table["method"].unique():
+        assert m in report
+    figs = list((out / "figures").glob("*.png"))
+    assert any(p.name.startswith("fig6__") for p in figs)
+    assert any(p.name.startswith("cpu__") for p in figs)
+    # the report regenerates from saved results without rerunning
+    (out / "report.md").unlink()
+    res = subprocess.run(
+        [sys.executable, "-m", "bench", "report", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert (out / "report.md").exists()
+
+
+def _cfg(methods, **kw):
+    return SweepConfig(
+        suite="smoke",
+        scenarios=("smoke_paper",),
+        methods=tuple(methods),
+        duration=kw.pop("duration", 0.5),
+        **kw,
+    )
+
+
+def test_resume_completes_the_rest_without_redoing_finished_runs(tmp_path):
+    first = run_sweep(_cfg([f"{FAULTY}:Zero"], seeds=2), tmp_path, progress=False, report=False)
+    assert first["ran"] == 2
+    stamps = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")}
+    # simulate an interrupted sweep: one more method never ran, one run's row was lost
+    lost = sorted((tmp_path / "runs").glob("*.json"))[0]
+    lost.unlink()
+    second = run_sweep(
+        _cfg([f"{FAULTY}:Zero", "simetti"], seeds=2), tmp_path, progress=False, report=False
+    )
+    assert second["skipped"] == 1 and second["ran"] == 3
+    for p in (tmp_path / "runs").glob("*.json"):
+        if p.name in stamps and p.name != lost.name:
+            assert p.stat().st_mtime_ns == stamps[p.name]
+    assert len(pd.read_csv(tmp_path / "results.csv")) == 4
+
+
+def test_faults_give_failed_rows_and_the_sweep_goes_on(tmp_path):
+    methods = [f"{FAULTY}:{c}" for c in ("RaiseAtStep", "ReturnNaN", "Hang", "KillWorker", "Zero")]
+    cfg = _cfg(methods, time_limit=20.0, method_params={m: {"step": 3} for m in methods[:4]})
+    summary = run_sweep(cfg, tmp_path, executor=LocalExecutor(2), progress=False, report=False)
+    assert summary["ran"] == 5
+    t = pd.read_csv(tmp_path / "results.csv").set_index("method")
+    row = {m.split(":")[1]: t.loc[m] for m in methods}
+    assert row["RaiseAtStep"]["status"] == "failed"
+    assert "deliberate failure" in row["RaiseAtStep"]["reason"]
+    assert row["ReturnNaN"]["status"] == "failed" and "non-finite" in row["ReturnNaN"]["reason"]
+    assert row["Hang"]["status"] == "timeout"
+    assert row["KillWorker"]["status"] == "failed" and "exit code 7" in row["KillWorker"]["reason"]
+    assert row["Zero"]["status"] == "ok"
+
+
+def test_same_seed_gives_identical_traces_apart_from_timing():
+    spec = RunSpec(suite="smoke", scenario="smoke_harbour", method="simetti", seed=3, duration=1.0)
+    a, b = run(spec).trace, run(spec).trace
+    cols = [c for c in a.columns if c not in TIMING_COLUMNS]
+    pd.testing.assert_frame_equal(a[cols], b[cols])
+    c = run(
+        RunSpec(suite="smoke", scenario="smoke_harbour", method="simetti", seed=4, duration=1.0)
+    ).trace
+    assert not np.array_equal(a["v_meas/u"].to_numpy(), c["v_meas/u"].to_numpy())
+
+
+def test_bad_selection_is_rejected_before_anything_runs(tmp_path):
+    with pytest.raises(SweepError, match="available"):
+        run_sweep(SweepConfig(suite="nope"), tmp_path / "a", progress=False)
+    with pytest.raises(SweepError, match="available"):
+        run_sweep(_cfg(["no_such_method"]), tmp_path / "b", progress=False)
+    with pytest.raises(SweepError, match="available"):
+        run_sweep(
+            SweepConfig(suite="smoke", scenarios=("atlantis",)), tmp_path / "c", progress=False
+        )
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_a_folder_of_another_configuration_is_refused(tmp_path):
+    run_sweep(_cfg([f"{FAULTY}:Zero"]), tmp_path, progress=False, report=False)
+    with pytest.raises(SweepError, match="different configuration"):
+        run_sweep(_cfg([f"{FAULTY}:Zero"], duration=0.3), tmp_path, progress=False, report=False)
+    # --force overwrites
+    s = run_sweep(
+        _cfg([f"{FAULTY}:Zero"], duration=0.3), tmp_path, progress=False, report=False, force=True
+    )
+    assert s["ran"] == 1
+
+
+def test_dask_executor_gives_the_same_table_as_the_local_one(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    cfg = _cfg(["simetti", f"{FAULTY}:Zero"], duration=0.5)
+    run_sweep(cfg, tmp_path / "local", progress=False, report=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        from bench.executors import DaskExecutor
+
+        run_sweep(
+            cfg,
+            tmp_path / "dask",
+            executor=DaskExecutor(cluster.scheduler_address),
+            progress=False,
+            report=False,
+        )
+    a = pd.read_csv(tmp_path / "local" / "results.csv")
+    b = pd.read_csv(tmp_path / "dask" / "results.csv")
+    keep = [
+        "suite",
+        "scenario",
+        "method",
+        "seed",
+        "status",
+        "final_pos_err",
+        "max_jump_qdot",
+        "viol_norm_max",
+        "ticks",
+    ]
+    pd.testing.assert_frame_equal(a[keep], b[keep])
