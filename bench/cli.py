@@ -130,7 +130,12 @@ def build_parser() -> argparse.ArgumentParser:
     pr.set_defaults(func=_cmd_run)
     prep = sub.add_parser("report", help="regenerate report and figures from saved results")
     prep.add_argument("dir")
-    prep.add_argument("--figures", choices=("all", "paper"), default="all")
+    prep.add_argument(
+        "--figures",
+        choices=("paper", "all"),
+        default="paper",
+        help="figures 6-8 for the paper's methods only (paper) or every (scenario, method)",
+    )
     prep.set_defaults(func=_cmd_report)
     pp = sub.add_parser("perf", help="solve-time benchmark of every method")
     pp.add_argument("rest", nargs=argparse.REMAINDER)

@@ -221,7 +221,7 @@ def _fig_name(scenario: str, method: str, which: str) -> str:
     return f"{which}__{scenario}__{safe}.png"
 
 
-def make_figures(root: Path, table: pd.DataFrame, figures: str = "all") -> dict[str, Any]:
+def make_figures(root: Path, table: pd.DataFrame, figures: str = "paper") -> dict[str, Any]:
     """Write every figure; returns {key: relative path} for embedding."""
     rdir = ResultsDir(root)
     figdir = root / "figures"
@@ -237,8 +237,10 @@ def make_figures(root: Path, table: pd.DataFrame, figures: str = "all") -> dict[
             continue
         by_scen.setdefault(r["scenario"], {})[r["method"]] = tr
     for scen, traces in by_scen.items():
+        if str(scen).startswith("continuity_"):
+            continue  # the rate sweep has its own figure
         for m, tr in traces.items():
-            if figures != "all" and not m.startswith("simetti"):
+            if figures != "all" and m not in ("simetti", "simetti_dp"):
                 continue
             title = f"{scen}, {m}"
             mu = next((c[4:] for c in tr.columns if c.startswith("obj/manip")), "manipulability")
@@ -298,7 +300,7 @@ def _meta_section(meta: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(root: str | Path, figures: str = "all") -> Path:
+def write_report(root: str | Path, figures: str = "paper") -> Path:
     """(Re)generate ``report.md`` and the figures of a results folder."""
     root = Path(root)
     rdir = ResultsDir(root)

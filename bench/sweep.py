@@ -111,11 +111,15 @@ def plan(cfg: SweepConfig) -> list[RunSpec]:
 
 
 def config_of(cfg: SweepConfig) -> dict[str, Any]:
-    """The configuration part of a sweep (not the selection), for the folder guard."""
+    """The configuration part of a sweep (not the selection), for the folder guard.
+
+    Suites, scenarios, methods and seeds are the selection: one folder may collect several
+    suites run with the same configuration (``make bench`` writes ``paper`` and
+    ``continuity`` into ``results/``).
+    """
     from bench.overrides import to_plain
 
     return {
-        "suite": cfg.suite,
         "method_params": to_plain(dict(cfg.method_params)),
         "world": to_plain(dict(cfg.world)),
         "objectives": to_plain(dict(cfg.objectives)),
@@ -132,11 +136,13 @@ def run_sweep(
     force: bool = False,
     progress: bool = True,
     report: bool = True,
+    figures: str = "paper",
 ) -> dict[str, Any]:
     """Run a sweep into ``out``; returns a summary (planned, skipped, ran, failed).
 
     Finished runs are skipped unless ``force``; every finished run is written atomically
-    as soon as it completes.
+    as soon as it completes. ``figures`` selects the paper's figures 6-8 drawn by the report:
+    ``"paper"`` for the paper's two methods, ``"all"`` for every (scenario, method).
     """
     specs = plan(cfg)
     rdir = ResultsDir(out)
@@ -192,7 +198,7 @@ def run_sweep(
     if report:
         from bench.report import write_report
 
-        write_report(rdir.root)
+        write_report(rdir.root, figures=figures)
     return {
         "planned": len(specs),
         "skipped": len(specs) - len(todo),

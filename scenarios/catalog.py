@@ -357,20 +357,54 @@ class Suite:
     methods: tuple[str, ...] = ()
 
 
+COMPARED_METHODS: tuple[str, ...] = (
+    "simetti",
+    "simetti_dp",
+    "classical",
+    "cascade_qp.proxsuite",
+    "cascade_qp.osqp",
+    "cascade_qp.cvxpy",
+    "hqp_daqp",
+    "weighted_qp",
+)
+"""The methods the committed suites compare: one entry per method, without the aliases
+(``cascade_qp``) and numpy reference back-ends (``simetti.numpy``, ``simetti_dp.numpy``)
+that compute the same commands."""
+
+FAST_METHODS: tuple[str, ...] = tuple(m for m in COMPARED_METHODS if m != "cascade_qp.cvxpy")
+"""The rate sweep of the continuity suite runs 45,000 control ticks per method; the cvxpy
+cascade (the modelling reference, about 10-30 ms a tick, same solution as the proxsuite and
+OSQP cascades to solver tolerance) is left out of it by default."""
+
+
 def _tagged(tag: str) -> tuple[str, ...]:
     return tuple(n for n, s in SCENARIOS.items() if tag in s.tags)
 
 
 SUITES: dict[str, Suite] = {
     "smoke": Suite("smoke", "a few seconds each, used by the tests", _tagged("smoke")),
-    "paper": Suite("paper", "the paper's three trials (sections 6, 7.2, 7.3)", _tagged("paper")),
-    "standard": Suite("standard", "every scenario, 3 seeds", _tagged("standard"), seeds=3),
+    "paper": Suite(
+        "paper",
+        "the paper's three trials (sections 6, 7.2, 7.3)",
+        _tagged("paper"),
+        methods=COMPARED_METHODS,
+    ),
+    "standard": Suite(
+        "standard",
+        "every scenario, 3 seeds",
+        _tagged("standard"),
+        seeds=3,
+        methods=COMPARED_METHODS,
+    ),
     "continuity": Suite(
         "continuity",
         "paper_sim at 50, 100, 200 and 400 Hz control with ideal sensing",
         _tagged("continuity"),
+        methods=FAST_METHODS,
     ),
-    "montecarlo": Suite("montecarlo", "the random family, 50 seeds", ("random",), seeds=50),
+    "montecarlo": Suite(
+        "montecarlo", "the random family, 50 seeds", ("random",), seeds=50, methods=FAST_METHODS
+    ),
 }
 
 
