@@ -14,8 +14,8 @@ export MKL_NUM_THREADS := 1
 
 help:
 	@echo "make test   - install into .venv if needed, run the test suite"
-	@echo "make bench  - install into .venv if needed, run the benchmark"
-	@echo "make perf   - print solve-time and world-speed figures"
+	@echo "make bench  - install into .venv if needed, run the benchmark into results/"
+	@echo "make perf   - print solve-time, stack-build, world and harness speed figures"
 	@echo "make lint   - ruff and mypy"
 	@echo "make clean  - remove generated outputs and caches (keeps .venv)"
 
@@ -30,11 +30,15 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
+# The reference results: the paper's three trials with every compared method, and the
+# continuity rate sweep, in one folder (committed). Every run is redone; RESUME=1 keeps the
+# runs already finished in results/ (after an interruption).
 bench: $(STAMP)
-	$(PY) -m scenarios.demo
+	$(PY) -m bench run --suite paper --out results $(if $(RESUME),,--force)
+	$(PY) -m bench run --suite continuity --out results $(if $(RESUME),,--force)
 
 perf: $(STAMP)
-	$(PY) -m scenarios.demo --repeat 3
+	$(PY) -m bench perf
 
 lint: $(STAMP)
 	$(PY) -m ruff check bench methods scenarios tests

@@ -1,10 +1,22 @@
-"""Interleaved solve-time measurement of several methods on one Stack.
+"""Speed figures of the benchmark: ``python -m bench perf`` (also ``make perf``).
 
-``python -m bench.perf [--methods a,b] [--repeats N] [--json out.json]`` prints a table and
-writes JSON. Methods are timed round-robin in one process (one call of each per round), so
-drifts of the host's speed hit all of them alike; ratios to ``simetti`` are the comparable
-figures. A short calibration probe (a fixed numpy workload) is timed before and after and
-recorded with the results.
+Sections (``--sections``, default all), each printed and written to the JSON file:
+
+- ``methods``: solve time of every method on the paper's Stack at the start state of
+  ``paper_sim`` (section 6), median and p99 [us] and the ratio to ``simetti``. Methods are
+  timed round-robin in one process (one call of each per round), so drifts of the host's
+  speed hit all of them alike; ratios are the comparable figures. A short calibration probe
+  (a fixed numpy workload) is timed before and after and recorded with the results.
+  Targets: simetti <= 50 us, simetti_dp <= 100 us, hqp_daqp <= 100 us,
+  cascade_qp.proxsuite <= 1 ms, cascade_qp.osqp <= 3 ms.
+- ``stack``: building the full Stack (kinematics and every objective) from an estimate
+  along the paper run [us]; target <= 100 us median.
+- ``world``: one 60 s world run with fixed commands, sensing and disturbances on; target
+  real-time factor >= 30 (<= 2 s wall).
+- ``run``: one 60 s ``paper_sim`` run with ``simetti``: wall time (target <= 4 s) and the
+  harness's share beyond world stepping, Stack building and solve (target <= 20 %).
+
+Everything runs in this process with one BLAS thread. No timed unit test checks these.
 """
 
 from __future__ import annotations
@@ -25,9 +37,101 @@ from bench.testing import paper_like_specs, random_stack
 REFERENCE = "simetti"
 
 
+TARGETS_US = {
+    "simetti": 50.0,
+    "simetti_dp": 100.0,
+    "hqp_daqp": 100.0,
+    "cascade_qp.proxsuite": 1000.0,
+    "cascade_qp.osqp": 3000.0,
+}
+"""Median solve-time targets on the paper's start-state Stack [us]."""
+
+
 def default_stack() -> Stack:
-    """The stack timed by default: ``random_stack(default_rng(0), paper_like_specs())``."""
+    """A synthetic paper-sized stack: ``random_stack(default_rng(0), paper_like_specs())``."""
     return random_stack(np.random.default_rng(0), paper_like_specs())
+
+
+def paper_stack(vehicle_tick: bool = True) -> Stack:
+    """The Stack of ``paper_sim`` at its start state (section 6), built like a run's."""
+    from scenarios.catalog import build_configs, get_scenario
+    from scenarios.priorities import StackBuilder
+    from scenarios.robot import RobotKinematics
+    from scenarios.world import World
+
+    wcfg, params, prio = build_configs(get_scenario("paper_sim"), 0)
+    world = World(wcfg, seed=0)
+    builder = StackBuilder(RobotKinematics(wcfg.variant), params, prio)
+    return builder.build(
+        world.estimate(),
+        dt=world.arm_dt,
+        vehicle_tick=vehicle_tick,
+        v_held=np.zeros(world.n_vehicle),
+        time=0.0,
+    )
+
+
+def time_stack_build(n: int = 3000) -> dict[str, Any]:
+    """Median and p99 [us] of building the paper Stack from the estimates of a paper run."""
+    from bench.registry import make_method
+    from scenarios.catalog import build_configs, get_scenario
+    from scenarios.priorities import StackBuilder
+    from scenarios.robot import RobotKinematics
+    from scenarios.world import World
+
+    wcfg, params, prio = build_configs(get_scenario("paper_sim"), 0)
+    world = World(wcfg, seed=0)
+    builder = StackBuilder(RobotKinematics(wcfg.variant), params, prio)
+    method = make_method("simetti")
+    v_held = np.zeros(world.n_vehicle)
+    times = np.empty(n)
+    for k in range(n):
+        vt = world.is_vehicle_tick()
+        est = world.estimate()
+        t0 = time.perf_counter_ns()
+        stack = builder.build(est, dt=world.arm_dt, vehicle_tick=vt, v_held=v_held, time=world.time)
+        times[k] = time.perf_counter_ns() - t0
+        if k == 0:
+            method.setup(stack)
+        cmd = method.solve(stack)
+        if vt:
+            v_held = cmd.v
+        world.step(cmd.qdot, cmd.v if vt else None)
+    t = times[50:] / 1e3
+    return {
+        "median_us": float(np.median(t)),
+        "p99_us": float(np.percentile(t, 99)),
+        "builds": len(t),
+        "target_us": 100.0,
+    }
+
+
+def time_world() -> dict[str, Any]:
+    """The world demo's 60 s run (fixed commands, sensing and disturbances on)."""
+    from scenarios.demo import run_demo
+
+    res = run_demo(60.0, "4dof", seed=0)
+    return {"wall_s": res["wall"], "rtf": res["rtf"], "rtf_cpu": res["rtf_cpu"], "target_rtf": 30.0}
+
+
+def time_run() -> dict[str, Any]:
+    """One 60 s paper_sim run with simetti: wall time and the harness's share."""
+    from bench.runner import RunSpec, run
+
+    run(RunSpec(suite="perf", scenario="paper_sim", method="simetti", duration=0.5))
+    r = run(RunSpec(suite="perf", scenario="paper_sim", method="simetti")).row
+    return {
+        k: r[k]
+        for k in (
+            "wall_s",
+            "world_s",
+            "build_s",
+            "solve_s",
+            "harness_s",
+            "harness_overhead",
+            "status",
+        )
+    } | {"target_wall_s": 4.0, "target_overhead": 0.2}
 
 
 def calibration_probe(repeats: int = 2000) -> float:
@@ -107,21 +211,75 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None, stack: Stack | None = None) -> list[dict[str, Any]]:
-    """Command line: time methods on ``stack`` (default :func:`default_stack`)."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+SECTIONS = ("methods", "stack", "world", "run")
+
+
+def main(argv: Sequence[str] | None = None, stack: Stack | None = None) -> dict[str, Any]:
+    """Command line: print the sections' figures and write them as JSON."""
+    ap = argparse.ArgumentParser(prog="python -m bench perf", description=__doc__.splitlines()[0])
     ap.add_argument("--methods", default="", help="comma-separated names (default: all)")
     ap.add_argument("--repeats", type=int, default=2000)
+    ap.add_argument(
+        "--sections",
+        default=",".join(SECTIONS),
+        help=f"comma-separated subset of {', '.join(SECTIONS)}",
+    )
+    ap.add_argument(
+        "--stack",
+        choices=("paper", "random"),
+        default="paper",
+        help="time methods on the paper's start-state Stack or a synthetic one",
+    )
     ap.add_argument("--json", default="out/perf.json", help="output file ('' for none)")
     args = ap.parse_args(argv)
-    names = [n for n in args.methods.split(",") if n] or available_names()
-    rows = time_methods(stack if stack is not None else default_stack(), names, args.repeats)
-    print(format_table(rows))
+    sections = [s for s in args.sections.split(",") if s]
+    bad = [s for s in sections if s not in SECTIONS]
+    if bad:
+        ap.error(f"unknown section(s) {bad}; valid: {', '.join(SECTIONS)}")
+    out: dict[str, Any] = {}
+    if "methods" in sections:
+        names = [n for n in args.methods.split(",") if n] or available_names()
+        st = (
+            stack
+            if stack is not None
+            else (paper_stack() if args.stack == "paper" else default_stack())
+        )
+        rows = time_methods(st, names, args.repeats)
+        for r in rows:
+            r["target_us"] = TARGETS_US.get(r["name"])
+        out["methods"] = rows
+        print(
+            f"== solve time on the {args.stack} stack ({sum(lv.m for lv in st.levels)} rows, "
+            f"{len(st.levels)} levels, {st.n} columns)"
+        )
+        print(format_table(rows))
+    if "stack" in sections:
+        out["stack"] = time_stack_build()
+        s = out["stack"]
+        print(
+            f"== stack build along a paper run: median {s['median_us']:.1f} us, p99 "
+            f"{s['p99_us']:.1f} us (target <= {s['target_us']:g} us median)"
+        )
+    if "world" in sections:
+        out["world"] = w = time_world()
+        print(
+            f"== world, 60 s with sensing and disturbances: {w['wall_s']:.2f} s wall, "
+            f"real-time factor {w['rtf']:.1f} (CPU {w['rtf_cpu']:.1f}; target >= 30)"
+        )
+    if "run" in sections:
+        out["run"] = r = time_run()
+        print(
+            f"== paper_sim 60 s with simetti: {r['wall_s']:.2f} s wall (target <= 4 s): world "
+            f"{r['world_s']:.2f} s, stack {r['build_s']:.2f} s, solve {r['solve_s']:.2f} s, "
+            f"harness {r['harness_s']:.2f} s = {100 * r['harness_overhead']:.0f} % "
+            "(target <= 20 %)"
+        )
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(rows, indent=2) + "\n")
-    return rows
+        path.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {path}")
+    return out
 
 
 if __name__ == "__main__":

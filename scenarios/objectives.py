@@ -390,7 +390,7 @@ def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict
             band=p.camera_distance_band,
             gain=p.gain_camera,
             unit="m",
-            source=ours + "about the arm's horizontal reach below the camera",
+            source=ours + "grasp point about 0.3 m from the camera, room for the arm to extend",
         ),
         dict(
             name="camera_height_lower",
@@ -410,7 +410,7 @@ def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict
             band=p.camera_height_band,
             gain=p.gain_camera,
             unit="m",
-            source=ours + "farthest comfortable grasp height below the camera",
+            source=ours + "farthest comfortable grasp height (grasp happens about 1.28 m below)",
         ),
         dict(
             name="horizontal_attitude",
