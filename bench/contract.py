@@ -248,7 +248,7 @@ class Stack:
         """Distinct levels of every ordering the Stack carries (computed once)."""
         cached = self.__dict__.get("_all_levels")
         if cached is not None:
-            return cached  # type: ignore[no-any-return]
+            return cached
         seen: dict[int, Level] = {id(lv): lv for lv in self.levels}
         for group in (self.arm_levels, self.vehicle_levels):
             if group:
@@ -262,7 +262,7 @@ class Stack:
         """Distinct objectives of every ordering, in first-seen order (computed once)."""
         cached = self.__dict__.get("_objectives")
         if cached is not None:
-            return cached  # type: ignore[no-any-return]
+            return cached
         seen: dict[int, Objective] = {}
         for lv in self.all_levels():
             for o in lv.objectives:

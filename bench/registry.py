@@ -33,6 +33,7 @@ ENTRY_POINT_GROUP = "ineqbench.methods"
 
 _REGISTRY: dict[str, type[Method]] = {}
 _BROKEN: dict[str, str] = {}  # module or entry point -> import error
+_SOURCES: dict[str, str | None] = {}  # registry name -> resolved source file of its class
 _DISCOVERED = False
 
 M = TypeVar("M", bound=type[Method])
@@ -57,10 +58,41 @@ class MethodInfo:
     source: str
 
 
+def _source_file(cls: type) -> str | None:
+    """Resolved path of the file defining ``cls``, or None when it cannot be found."""
+    module = sys.modules.get(cls.__module__)
+    path = getattr(module, "__file__", None)
+    if not path:
+        return None
+    try:
+        return str(Path(path).resolve())
+    except OSError:
+        return None
+
+
+def _same_definition(name: str, new: type) -> bool:
+    """True when ``new`` is the class registered as ``name`` re-executed.
+
+    Loading one ``file.py:Class`` spec twice executes the file again under a new module
+    object (and possibly a new module name), creating a new class object; it is the same
+    definition when the qualified name and the resolved source file (recorded when ``name``
+    was first registered) agree, whatever ``__module__`` is.
+    """
+    old = _REGISTRY[name]
+    if old.__qualname__ != new.__qualname__:
+        return False
+    src = _source_file(new)
+    return src is not None and src == _SOURCES.get(name)
+
+
 def register_method(
     name: str, *, family: str, description: str, requires: tuple[str, ...] = ()
 ) -> Callable[[M], M]:
     """Class decorator registering a Method subclass under ``name``.
+
+    Registering a name again with the same class definition re-executed (same qualified name
+    and same source file, e.g. a ``file.py:Class`` spec loaded twice) replaces the old class;
+    any other second registration of a name raises ValueError.
 
     Args:
         name: registry name (``family.backend`` for variants, e.g. ``cascade_qp.osqp``).
@@ -72,16 +104,17 @@ def register_method(
     def deco(cls: M) -> M:
         if not (isinstance(cls, type) and issubclass(cls, Method)):
             raise TypeError(f"@register_method({name!r}) must decorate a Method subclass")
-        if name in _REGISTRY and _REGISTRY[name] is not cls:
+        old = _REGISTRY.get(name)
+        if old is not None and old is not cls and not _same_definition(name, cls):
             raise ValueError(
-                f"method name {name!r} is registered twice "
-                f"({_REGISTRY[name].__module__} and {cls.__module__})"
+                f"method name {name!r} is registered twice ({old.__module__} and {cls.__module__})"
             )
         cls.name = name
         cls.family = family
         cls.description = description
         cls.requires = tuple(requires)
         _REGISTRY[name] = cls
+        _SOURCES[name] = _source_file(cls)
         return cls
 
     return deco

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bench.contract import Level
+from methods._pinv import DEFAULT_SCALE_FLOOR, objective_scale
 
 Array = NDArray[np.float64]
 
@@ -153,10 +154,11 @@ class LevelTerms(NamedTuple):
     """Per-level quantities of the activation-function recursion (numpy reference).
 
     Attributes:
-        jacobian: (m, n) rows of the level (``n^T H`` or ``H``, eqs. 15/43).
+        jacobian: (m, n) rows of the level (``n^T H`` or ``H``, eqs. 15/43), each objective's
+            divided by its scale c_o when a row scaling is used.
         alpha: (m,) activations (1 for equality rows), diagonal of A_i (eq. 30).
-        reference: (m,) error reference rates sigma_dot_ref (eq. 16) [unit/s]; the level's
-            zeta_i = alpha * reference (eq. 29).
+        reference: (m,) error reference rates sigma_dot_ref (eq. 16) [unit/s], divided by
+            the same c_o; the level's zeta_i = alpha * reference (eq. 29).
     """
 
     jacobian: Array
@@ -165,31 +167,47 @@ class LevelTerms(NamedTuple):
 
 
 def compute_level_terms(
-    levels: Sequence[Level], activation: str = "cosine", reference_point: str = "activation_start"
+    levels: Sequence[Level],
+    activation: str = "cosine",
+    reference_point: str = "activation_start",
+    row_scaling: str = "none",
+    scale_floor: float = DEFAULT_SCALE_FLOOR,
 ) -> tuple[list[LevelTerms], dict[str, float]]:
     """Activations and reference rates of every row of every level (eqs. 16, 29, 30).
 
+    Args:
+        levels: the levels, highest priority first.
+        activation: one of :data:`ACTIVATIONS`.
+        reference_point: one of :data:`REFERENCE_POINTS`.
+        row_scaling: objective scaling, one of :data:`methods._pinv.ROW_SCALINGS`; every
+            objective's rows and reference rates are divided by
+            :func:`methods._pinv.objective_scale` (default ``"none"``: the raw rows).
+        scale_floor: floor of the objective scale [row's unit per unit of y].
+
     Returns:
-        The per-level terms, and ``{"alpha/<name>": alpha}`` for every inequality objective.
+        The per-level terms (rows and rates scaled), and ``{"alpha/<name>": alpha}`` for
+        every inequality objective (alpha does not depend on the scaling).
     """
     terms: list[LevelTerms] = []
     alphas: dict[str, float] = {}
     for lv in levels:
         a: list[float] = []
         r: list[float] = []
+        jacs: list[Array] = []
         for o in lv.objectives:
+            c = objective_scale(o.jacobian, row_scaling, scale_floor)
+            jacs.append(o.jacobian / c)
             if o.kind == "equality":
                 a.extend([1.0] * o.m)
-                r.extend(-o.gain * (o.value - o.bound))
+                r.extend(-o.gain * (o.value - o.bound) / c)
                 continue
             sigma = float(o.value[0])
             alpha = compute_activation(compute_position(o.kind, sigma, o.bound, o.band), activation)
             a.append(alpha)
-            r.append(
-                compute_reference_rate(o.kind, sigma, o.bound, o.band, o.gain, reference_point)
-            )
+            rate = compute_reference_rate(o.kind, sigma, o.bound, o.band, o.gain, reference_point)
+            r.append(rate / c)
             alphas[f"alpha/{o.name}"] = alpha
-        terms.append(LevelTerms(lv.jacobian, np.array(a), np.array(r)))
+        terms.append(LevelTerms(np.vstack(jacs), np.array(a), np.array(r)))
     return terms, alphas
 
 

@@ -37,6 +37,39 @@ Bell-shaped damping p_bar (eqs. 21, 27)
 ``damping (1 - (s / threshold)^2)^2``. Both are smooth functions of s^2, so the matrix
 function ``U p_bar(S) U^T`` is smooth in ``H~``.
 
+Objective scaling (an open choice of the paper)
+-----------------------------------------------
+p_bar and the activation term ``(1 - alpha)`` of eq. (27) are compared with ``alpha^2 h h^T``
+(eq. 28), which carries the unit of the row squared: on the raw rows a manipulability
+gradient (norm about 0.1) and an elbow-angle row (about 2.7 rad/m) would be regularized and
+activated very differently by the same eta, damping and alpha. The paper leaves the units
+open; we make the regularization scale-invariant. Before the recursion each objective's rows
+J_o AND its reference rates are divided by its scale
+
+    c_o = max(||J_o||, floor)
+
+(:func:`objective_scales`), with ``||.||`` the spectral norm (``"spectral"``, default: the
+largest singular value, which for a scalar row is its Euclidean norm ``||n^T H||``), the
+Frobenius norm (``"frobenius"``) or no scaling (``"none"``, c_o = 1: the raw rows, eq. (28)
+literally). ``floor`` (default :data:`DEFAULT_SCALE_FLOOR`, in the row's unit per unit of y)
+keeps a zero or near-zero row from being blown up: such a row stays (near) zero and is
+damped by p_bar as before. After scaling, every objective whose Jacobian norm is above the
+floor has largest singular value exactly 1 (spectral), so eta and damping are relative
+(dimensionless): a projected singular value s means "s times the objective's own best
+sensitivity is left in the current arbitrariness space".
+
+Without regularization the solution is unchanged by the scaling: a scalar row and its
+reference divided by the same c > 0 define the same set ``{y : n^T H y = sigma_dot_ref}``,
+so eq. (26) at alpha = 1 and the recursion of eq. (39) give the same rho_i and Q_i; a vector
+objective multiplied by a uniform 1/c has the same least-squares minimizers
+``argmin ||(s_ref - H y) / c||``. For 0 < alpha < 1 the term ``(1 - alpha)`` of eq. (28) now
+acts on the unit-norm row, so the transition of eq. (28) between cases 1 and 2 follows alpha
+alike for every objective (with the raw rows a row of norm 0.1 is only 8 % effective at
+alpha = 0.9); ``row_scaling="none"`` keeps eq. (28) literally. When a level holds several
+objectives that conflict with each other (rank-deficient level), the scaling also sets their
+relative weight in the level's least squares to "per unit of each objective's own
+sensitivity" instead of "per raw unit".
+
 Compiled kernels
 ----------------
 The numba kernels at the end of this module implement the whole recursion of eq. (39) (and
@@ -62,14 +95,74 @@ SHAPE_CODES: dict[str, int] = {"cosine": 0, "quadratic": 1}
 ACTIVATION_CODES: dict[str, int] = {"cosine": 0, "smoothstep": 1, "binary": 2}
 REFERENCE_CODES: dict[str, int] = {"activation_start": 0, "bound": 1}
 
+ROW_SCALINGS: tuple[str, ...] = ("spectral", "frobenius", "none")
+"""Objective scales c_o of the row scaling (module docstring): spectral norm, Frobenius norm
+or none (c_o = 1)."""
+
+ROW_SCALING_CODES: dict[str, int] = {"spectral": 0, "frobenius": 1, "none": 2}
+
+DEFAULT_SCALE_FLOOR = 1e-3
+"""Default floor of the objective scale c_o [row's unit per unit of y]. Below it a row is
+treated as degenerate (not normalized up), so its damping by p_bar stays in force. It is well
+below every non-degenerate row of the paper's objectives (the smallest, the manipulability
+gradient, is about 0.05)."""
+
+DEFAULT_THRESHOLD = 0.3
+"""Default eta of p_bar on scaled rows [1, relative to each objective's own norm].
+
+On a scaled scalar row of (projected) norm s the regularized inverse amplifies its reference
+by ``g(s) = s / (s^2 + p_bar(s))``. For s >= eta, g = 1/s <= 1/eta; below eta the damping
+takes over, g(0) = 0 and the largest slope is ``dg/ds = 1 / damping`` at s = 0; if
+``sqrt(damping)`` is well inside the support, g peaks at about ``1 / (2 sqrt(damping))`` at
+``s = sqrt(damping)``. With eta = 0.3 and damping = 0.04 (cosine bell): g never exceeds 4.0
+(at s = 0.21; 1/eta = 3.3, 1/(2 sqrt(damping)) = 2.5), |dg/ds| <= 25. So no objective is
+ever asked for more than 4 times its reference rate per unit of its own sensitivity, and
+a 10 ms change of s by 0.01 changes the command by at most 25 % of the reference. A row
+keeping 30 % or more of its own sensitivity after the higher priorities is not damped at
+all. Closed loop (paper_sim, 60 s): the former absolute 0.05 / 0.01 gave joint-rate jumps of
+up to 336 rad/s per tick and mu down to 0.017; relative 0.1 / 0.01 left simetti_dp with
+vehicle commands of several m/s (a camera-centring row conflicting with the camera distance
+and height rows, s = 0.09); relative 0.2 / 0.04 and 0.3 / 0.04 kept every claim of section 6
+and 0.3 / 0.04 gave the smallest rates in the conflict scenario."""
+
+DEFAULT_DAMPING = 0.04
+"""Default p_bar(0) on scaled rows [1] (see :data:`DEFAULT_THRESHOLD`)."""
+
+RAW_THRESHOLD = 0.05
+"""Default eta with ``row_scaling="none"`` [row's unit] (the former default)."""
+
+RAW_DAMPING = 0.01
+"""Default p_bar(0) with ``row_scaling="none"`` [row's unit squared] (the former default)."""
+
+
+def objective_scale(jacobian: Array, row_scaling: str = "spectral", floor: float = 1e-3) -> float:
+    """Scale c_o of one objective's (m, n) rows (module docstring, "Objective scaling").
+
+    Args:
+        jacobian: (m, n) rows J_o (``n^T H`` for a scalar, H for a vector objective).
+        row_scaling: one of :data:`ROW_SCALINGS`.
+        floor: smallest scale returned for ``"spectral"`` and ``"frobenius"`` (> 0).
+
+    Returns:
+        ``max(||J_o||, floor)``, or 1 for ``"none"``.
+    """
+    if row_scaling == "none":
+        return 1.0
+    j = np.asarray(jacobian, dtype=float)
+    if row_scaling == "frobenius" or j.shape[0] == 1:
+        norm = math.sqrt(float(np.sum(j * j)))
+    else:  # largest eigenvalue of the m x m Gram matrix, as in the compiled kernel
+        norm = math.sqrt(max(float(np.linalg.eigvalsh(j @ j.T)[-1]), 0.0))
+    return max(norm, floor)
+
 
 def p_bar(s: Array, threshold: float, damping: float, shape: str = "cosine") -> Array:
     """Bell-shaped, finite-support damping of singular values (eqs. 21, 27).
 
     Args:
-        s: (k,) singular values [row's unit].
-        threshold: eta, the support [row's unit]: p_bar = 0 for s >= eta.
-        damping: p_bar(0) [row's unit squared].
+        s: (k,) singular values [1 on scaled rows, else the row's unit].
+        threshold: eta, the support [same unit as s]: p_bar = 0 for s >= eta.
+        damping: p_bar(0) [unit of s squared].
         shape: one of :data:`SINGULAR_SHAPES`.
 
     Returns:
@@ -185,6 +278,41 @@ def _all_finite(x) -> bool:  # pragma: no cover
         if not math.isfinite(v):
             return False
     return True
+
+
+@njit(cache=True)
+def scale_rows_nb(jac, sref, params, code, floor, out):  # pragma: no cover
+    """Rows and reference rates divided by their objective's scale c_o, in place of ``out``
+    and ``sref`` (see :func:`objective_scale`; ``code`` from :data:`ROW_SCALING_CODES`)."""
+    n = jac.shape[1]
+    row = 0
+    for k in range(params.shape[0]):
+        m = int(params[k, 4])
+        c = 1.0
+        if code != 2:
+            if code == 1 or m == 1:
+                acc = 0.0
+                for i in range(row, row + m):
+                    for j in range(n):
+                        acc += jac[i, j] * jac[i, j]
+                norm = math.sqrt(acc)
+            else:
+                gram = np.empty((m, m))
+                for i in range(m):
+                    for r in range(i + 1):
+                        acc = 0.0
+                        for j in range(n):
+                            acc += jac[row + i, j] * jac[row + r, j]
+                        gram[i, r] = acc
+                        gram[r, i] = acc
+                norm = math.sqrt(max(np.linalg.eigvalsh(gram)[m - 1], 0.0))
+            c = max(norm, floor)
+        inv = 1.0 / c
+        for i in range(row, row + m):
+            for j in range(n):
+                out[i, j] = jac[i, j] * inv
+            sref[i] *= inv
+        row += m
 
 
 @njit(cache=True)
@@ -344,7 +472,19 @@ def _level_rows(params, level_objectives, lev, obj0):  # pragma: no cover
 
 @njit(cache=True)
 def simetti_kernel(
-    jac, value, params, level_objectives, act_code, ref_code, shape, eta, beta, y, alpha
+    jac,
+    value,
+    params,
+    level_objectives,
+    act_code,
+    ref_code,
+    shape,
+    eta,
+    beta,
+    scale_code,
+    scale_floor,
+    y,
+    alpha,
 ):  # pragma: no cover
     """The recursion of eqs. (38)-(39), (44) on flattened levels; y and alpha are outputs.
 
@@ -353,6 +493,7 @@ def simetti_kernel(
             :class:`methods._activation.FlatLevels`.
         act_code, ref_code, shape: codes of the activation, reference point and p_bar shape.
         eta, beta: p_bar threshold and damping.
+        scale_code, scale_floor: objective scaling (:data:`ROW_SCALING_CODES`) and its floor.
         y: (n,) output, the command rho_L (eq. 44).
         alpha: (R,) output, the activation of every row.
 
@@ -365,6 +506,8 @@ def simetti_kernel(
     r_total = jac.shape[0]
     sref = np.empty(r_total)
     row_terms_nb(value, params, act_code, ref_code, alpha, sref)
+    js = np.empty_like(jac)
+    scale_rows_nb(jac, sref, params, scale_code, scale_floor, js)
     q = np.eye(n)
     for c in range(n):
         y[c] = 0.0
@@ -375,7 +518,7 @@ def simetti_kernel(
         obj += level_objectives[lev]
         w = np.empty((n, m))
         ok = _step_nb(
-            jac[r0 : r0 + m], alpha[r0 : r0 + m], sref[r0 : r0 + m], q, y, eta, beta, shape, w
+            js[r0 : r0 + m], alpha[r0 : r0 + m], sref[r0 : r0 + m], q, y, eta, beta, shape, w
         )
         if not ok:
             return lev + 1
@@ -405,6 +548,8 @@ def dp_kernel(
     shape,
     eta,
     beta,
+    scale_code,
+    scale_floor,
     qdot,
     v_out,
     alpha_a,
@@ -417,7 +562,9 @@ def dp_kernel(
     ``F_i = G_i^v + G_i^a P`` gives ``v_bar = rho_v`` (eq. 54). The arm command uses
     ``v_measured`` when ``use_measured`` (section 4.3), else ``v_bar`` on vehicle ticks
     (eq. 55) and ``v_held`` on arm-only ticks (section 4.4). ``v_out`` is v_bar on vehicle
-    ticks and ``v_held`` otherwise.
+    ticks and ``v_held`` otherwise. Every objective's rows (all n columns) and reference rates
+    are first divided by its scale c_o (``scale_code``, ``scale_floor``; module docstring):
+    both recursions see the same scaled objectives.
 
     Returns:
         Status code (0 ok, -1 non-finite input, k arm level k, VEHICLE_FAIL + k vehicle).
@@ -436,6 +583,9 @@ def dp_kernel(
     # ---- arm recursion, eqs. (47)-(48)
     sref_a = np.empty(jac_a.shape[0])
     row_terms_nb(value_a, params_a, act_code, ref_code, alpha_a, sref_a)
+    ja_all = np.empty_like(jac_a)  # rows and rates divided by their objective scales
+    scale_rows_nb(jac_a, sref_a, params_a, scale_code, scale_floor, ja_all)
+    jac_a = ja_all
     q = np.eye(n_arm)
     rho = np.zeros(n_arm)
     p = np.zeros((n_arm, nv))
@@ -468,6 +618,9 @@ def dp_kernel(
     # ---- vehicle recursion, eqs. (52)-(54)
     sref_v = np.empty(jac_v.shape[0])
     row_terms_nb(value_v, params_v, act_code, ref_code, alpha_v, sref_v)
+    jv_all = np.empty_like(jac_v)
+    scale_rows_nb(jac_v, sref_v, params_v, scale_code, scale_floor, jv_all)
+    jac_v = jv_all
     if vehicle_tick:
         qv = np.eye(nv)
         rv = np.zeros(nv)

@@ -27,6 +27,14 @@ of X_i: the damping p_bar(s) is the bell-shaped, finite-support function of
 :mod:`methods._pinv` (Nakamura-style singular-value damping: zero for singular values at or
 above ``singular_threshold``, ``singular_damping`` at s = 0). Away from singularities X^+ is
 the exact pseudo-inverse and N_i the exact null-space projector of the levels so far.
+
+As for the paper's methods, every objective's rows J_o and reference rates are first divided
+by its scale ``c_o = max(||J_o||, floor)`` (``row_scaling``, documented in
+:mod:`methods._pinv`, "Objective scaling"), so that eta and the damping are relative and act
+alike on rows in rad, m or 1. Without damping this leaves the solution unchanged (a scalar
+row and its rate scaled together, or a vector objective scaled uniformly, keep their
+least-squares minimizers); it only reweights conflicting objectives of one level (e.g. the
+lower- and upper-limit rows of a joint, both of unit norm, are unaffected).
 """
 
 from __future__ import annotations
@@ -38,7 +46,17 @@ import numpy as np
 from bench.contract import Command, Method, Stack
 from bench.registry import register_method
 from methods._activation import check_choice, check_positive
-from methods._pinv import SINGULAR_SHAPES, pinv_with_singular_values
+from methods._pinv import (
+    DEFAULT_DAMPING,
+    DEFAULT_SCALE_FLOOR,
+    DEFAULT_THRESHOLD,
+    RAW_DAMPING,
+    RAW_THRESHOLD,
+    ROW_SCALINGS,
+    SINGULAR_SHAPES,
+    objective_scale,
+    pinv_with_singular_values,
+)
 
 
 @register_method(
@@ -52,33 +70,55 @@ class Classical(Method):
     Args:
         interior_fraction: f >= 0, the interior point of an inequality as ``bound +- f band``
             [1] (default 1.0: the activation start).
-        singular_threshold: singular values below it are damped [row's unit]
-            (default 0.05).
-        singular_damping: damping p_bar(0) added to s^2 at s = 0 [row's unit squared]
-            (default 0.01), > 0.
+        singular_threshold: singular values below it are damped [1 on scaled rows, else the
+            row's unit] (default :data:`methods._pinv.DEFAULT_THRESHOLD`;
+            :data:`methods._pinv.RAW_THRESHOLD` with ``row_scaling="none"``).
+        singular_damping: damping p_bar(0) added to s^2 at s = 0 [unit of s squared]
+            (default :data:`methods._pinv.DEFAULT_DAMPING`; :data:`methods._pinv.RAW_DAMPING`
+            with ``row_scaling="none"``), > 0.
         singular_shape: ``"cosine"`` (default) or ``"quadratic"`` bell.
+        row_scaling: ``"spectral"`` (default), ``"frobenius"`` or ``"none"``: the objective
+            scale c_o dividing rows and rates (:func:`methods._pinv.objective_scale`).
+        scale_floor: floor of c_o [row's unit per unit of y] (default 1e-3), > 0.
     """
+
+    PARAMS = (
+        "interior_fraction",
+        "row_scaling",
+        "scale_floor",
+        "singular_damping",
+        "singular_shape",
+        "singular_threshold",
+    )
 
     def __init__(
         self,
         interior_fraction: float = 1.0,
-        singular_threshold: float = 0.05,
-        singular_damping: float = 0.01,
+        singular_threshold: float | None = None,
+        singular_damping: float | None = None,
         singular_shape: str = "cosine",
+        row_scaling: str = "spectral",
+        scale_floor: float = DEFAULT_SCALE_FLOOR,
         **unknown: Any,
     ) -> None:
         if unknown:
             raise TypeError(
                 f"method 'classical' got unknown parameters {sorted(unknown)}; valid: "
-                "['interior_fraction', 'singular_damping', 'singular_shape', "
-                "'singular_threshold']"
+                f"{list(self.PARAMS)}"
             )
         self.interior_fraction = check_positive(
             "interior_fraction", interior_fraction, allow_zero=True
         )
+        self.row_scaling = check_choice("row_scaling", row_scaling, ROW_SCALINGS)
+        scaled = self.row_scaling != "none"
+        if singular_threshold is None:
+            singular_threshold = DEFAULT_THRESHOLD if scaled else RAW_THRESHOLD
+        if singular_damping is None:
+            singular_damping = DEFAULT_DAMPING if scaled else RAW_DAMPING
         self.singular_threshold = check_positive("singular_threshold", singular_threshold)
         self.singular_damping = check_positive("singular_damping", singular_damping)
         self.singular_shape = check_choice("singular_shape", singular_shape, SINGULAR_SHAPES)
+        self.scale_floor = check_positive("scale_floor", scale_floor)
 
     def compute_target(self, kind: str, bound: float, band: float) -> float:
         """Interior point of an objective [its unit]: the bound for equalities."""
@@ -100,13 +140,14 @@ class Classical(Method):
         y = np.zeros(n)
         null = np.eye(n)
         for lv in stack.levels:
-            jac = lv.jacobian
-            xdot = np.concatenate(
-                [
-                    -o.gain * (o.value - self.compute_target(o.kind, o.bound, o.band))
-                    for o in lv.objectives
-                ]
-            )
+            jacs = []
+            rates = []
+            for o in lv.objectives:
+                c = objective_scale(o.jacobian, self.row_scaling, self.scale_floor)
+                jacs.append(o.jacobian / c)
+                rates.append(-o.gain * (o.value - self.compute_target(o.kind, o.bound, o.band)) / c)
+            jac = np.vstack(jacs)
+            xdot = np.concatenate(rates)
             if jac.shape != (xdot.shape[0], n) or not (
                 np.isfinite(jac).all() and np.isfinite(xdot).all()
             ):

@@ -14,8 +14,11 @@ eqs. 18/43):
 
 from ``rho_0 = 0, Q_0 = I`` (eq. 38), and ``y = rho_L`` (eq. 44). The pseudo-inverse is the
 regularized one of eq. (28), generalised to multi-row levels as documented in
-:mod:`methods._pinv`. The vehicle-motion minimization of eq. (45) is the last level of the
-Stack when the scenario includes it (a zeroed-vector equality on v).
+:mod:`methods._pinv`. By default every objective's rows and reference rates are first divided
+by the objective's Jacobian norm (``row_scaling``, documented in :mod:`methods._pinv`), which
+leaves the unregularized solution unchanged and makes eta, damping and the activation term of
+eq. (27) act alike on objectives in rad, m or 1. The vehicle-motion minimization of eq. (45)
+is the last level of the Stack when the scenario includes it (a zeroed-vector equality on v).
 
 Two back-ends compute the same thing: ``"numpy"`` follows the equations literally (a readable
 reference, about 0.3 ms per solve), ``"numba"`` runs the whole recursion in one compiled
@@ -43,7 +46,14 @@ from methods._activation import (
 )
 from methods._pinv import (
     ACTIVATION_CODES,
+    DEFAULT_DAMPING,
+    DEFAULT_SCALE_FLOOR,
+    DEFAULT_THRESHOLD,
+    RAW_DAMPING,
+    RAW_THRESHOLD,
     REFERENCE_CODES,
+    ROW_SCALING_CODES,
+    ROW_SCALINGS,
     SHAPE_CODES,
     SINGULAR_SHAPES,
     regularized_pinv,
@@ -63,11 +73,20 @@ class PaperParams:
         reference_point: sigma_o of eq. (16) for inequalities
             (:data:`methods._activation.REFERENCE_POINTS`): ``"activation_start"`` (default,
             bound +- band) or ``"bound"``.
-        singular_threshold: eta, support of the bell-shaped damping p_bar [row's unit]
-            (default 0.05): singular values below it are damped.
-        singular_damping: p_bar(0) [row's unit squared] (default 0.01), > 0.
+        singular_threshold: eta, support of the bell-shaped damping p_bar (eq. 21): singular
+            values of a level's (projected, activation-weighted) rows below it are damped.
+            Relative [1] with the default row scaling, else in the row's unit. Default
+            :data:`methods._pinv.DEFAULT_THRESHOLD` (reasoning there).
+        singular_damping: p_bar(0) (eq. 21) [1, or the row's unit squared without scaling],
+            > 0. Default :data:`methods._pinv.DEFAULT_DAMPING`.
         singular_shape: ``"cosine"`` (default) or ``"quadratic"``
             (:data:`methods._pinv.SINGULAR_SHAPES`).
+        row_scaling: objective scale c_o by which every objective's rows and reference rates
+            are divided before the recursion (:mod:`methods._pinv`, "Objective scaling"):
+            ``"spectral"`` (default, ``max(||J_o||_2, floor)``), ``"frobenius"`` or
+            ``"none"`` (the raw rows: eq. (28) literally, with eta in each row's unit).
+        scale_floor: floor of c_o [row's unit per unit of y] (default
+            :data:`methods._pinv.DEFAULT_SCALE_FLOOR` = 1e-3), > 0.
         backend: ``"numba"`` (default, compiled kernel) or ``"numpy"`` (reference).
     """
 
@@ -75,22 +94,32 @@ class PaperParams:
         self,
         activation: str = "cosine",
         reference_point: str = "activation_start",
-        singular_threshold: float = 0.05,
-        singular_damping: float = 0.01,
+        singular_threshold: float | None = None,
+        singular_damping: float | None = None,
         singular_shape: str = "cosine",
+        row_scaling: str = "spectral",
+        scale_floor: float = DEFAULT_SCALE_FLOOR,
         backend: str = "numba",
     ) -> None:
         self.activation = check_choice("activation", activation, ACTIVATIONS)
         self.reference_point = check_choice("reference_point", reference_point, REFERENCE_POINTS)
+        self.row_scaling = check_choice("row_scaling", row_scaling, ROW_SCALINGS)
+        scaled = self.row_scaling != "none"
+        if singular_threshold is None:
+            singular_threshold = DEFAULT_THRESHOLD if scaled else RAW_THRESHOLD
+        if singular_damping is None:
+            singular_damping = DEFAULT_DAMPING if scaled else RAW_DAMPING
         self.singular_threshold = check_positive("singular_threshold", singular_threshold)
         self.singular_damping = check_positive("singular_damping", singular_damping)
         self.singular_shape = check_choice("singular_shape", singular_shape, SINGULAR_SHAPES)
+        self.scale_floor = check_positive("scale_floor", scale_floor)
         self.backend = check_choice("backend", backend, BACKENDS)
         self.codes = (
             ACTIVATION_CODES[self.activation],
             REFERENCE_CODES[self.reference_point],
             SHAPE_CODES[self.singular_shape],
         )
+        self.scale_code = ROW_SCALING_CODES[self.row_scaling]
 
     def as_dict(self) -> dict[str, Any]:
         """The parameters as keyword arguments."""
@@ -100,6 +129,8 @@ class PaperParams:
             "singular_threshold": self.singular_threshold,
             "singular_damping": self.singular_damping,
             "singular_shape": self.singular_shape,
+            "row_scaling": self.row_scaling,
+            "scale_floor": self.scale_floor,
             "backend": self.backend,
         }
 
@@ -107,15 +138,16 @@ class PaperParams:
 def solve_recursion_numpy(
     terms: Sequence[LevelTerms],
     n: int,
-    singular_threshold: float = 0.05,
-    singular_damping: float = 0.01,
+    singular_threshold: float = DEFAULT_THRESHOLD,
+    singular_damping: float = DEFAULT_DAMPING,
     singular_shape: str = "cosine",
 ) -> Array:
     """Eqs. (38)-(39) and (44) written as in the paper (numpy reference).
 
     Args:
         terms: per level, the rows J_i (m, n), activations (m,) and reference rates (m,)
-            (:func:`methods._activation.compute_level_terms`).
+            (:func:`methods._activation.compute_level_terms`, which also applies the
+            objective scaling).
         n: number of columns of y.
         singular_threshold, singular_damping, singular_shape: p_bar (see
             :mod:`methods._pinv`).
@@ -162,9 +194,15 @@ class Simetti(Method):
             ``"binary"``.
         reference_point: sigma_o of eq. (16) for inequalities, ``"activation_start"``
             (default) or ``"bound"``.
-        singular_threshold: support eta of p_bar [row's unit] (default 0.05).
-        singular_damping: p_bar(0) [row's unit squared] (default 0.01).
+        singular_threshold: support eta of p_bar (default
+            :data:`methods._pinv.DEFAULT_THRESHOLD`, relative;
+            :data:`methods._pinv.RAW_THRESHOLD` with ``row_scaling="none"``).
+        singular_damping: p_bar(0) (default :data:`methods._pinv.DEFAULT_DAMPING`;
+            :data:`methods._pinv.RAW_DAMPING` with ``row_scaling="none"``).
         singular_shape: p_bar shape, ``"cosine"`` (default) or ``"quadratic"``.
+        row_scaling: ``"spectral"`` (default), ``"frobenius"`` or ``"none"``: the objective
+            scale by which rows and reference rates are divided (:class:`PaperParams`).
+        scale_floor: floor of the objective scale (default 1e-3).
         backend: ``"numba"`` (default) or ``"numpy"`` (readable reference).
 
     ``Command.diagnostics`` holds ``"alpha/<objective name>"`` for every inequality.
@@ -199,7 +237,9 @@ class Simetti(Method):
         p = self.params
         if why := check_columns(stack, stack.levels):
             return Command.failure(stack, why)
-        terms, alphas = compute_level_terms(stack.levels, p.activation, p.reference_point)
+        terms, alphas = compute_level_terms(
+            stack.levels, p.activation, p.reference_point, p.row_scaling, p.scale_floor
+        )
         y = solve_recursion_numpy(
             terms, stack.n, p.singular_threshold, p.singular_damping, p.singular_shape
         )
@@ -226,6 +266,8 @@ class Simetti(Method):
             shape,
             p.singular_threshold,
             p.singular_damping,
+            p.scale_code,
+            p.scale_floor,
             y,
             alpha,
         )

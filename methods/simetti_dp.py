@@ -29,7 +29,10 @@ recursion runs, with the measured (or held) vehicle velocity, and the returned v
 Activations, reference rates and the regularized pseudo-inverse are those of
 :mod:`methods.simetti` (shared code in :mod:`methods._activation` and :mod:`methods._pinv`);
 the pseudo-inverses here act on the arm columns (arm recursion) or on the vehicle columns
-(vehicle recursion).
+(vehicle recursion). The objective scaling (``row_scaling``) divides each objective's full
+row (all n columns) and reference rate by its norm once, before both recursions: in the
+vehicle recursion ``F_i`` is then measured relative to the objective's whole sensitivity, so
+an objective the arm already fulfils (``F_i`` near 0) stays damped rather than normalized up.
 """
 
 from __future__ import annotations
@@ -144,7 +147,9 @@ class SimettiDP(Method):
             ``stack.v_measured``, section 4.3) or ``"computed"`` (v_bar, eq. 55, and the held
             ``stack.v_held`` on arm-only ticks).
         activation, reference_point, singular_threshold, singular_damping, singular_shape,
-            backend: as for :class:`methods.simetti.Simetti` (same defaults).
+            row_scaling, scale_floor, backend: as for :class:`methods.simetti.Simetti` (same
+            defaults). The objective scale c_o is that of the whole row (all n columns), so
+            the arm and the vehicle recursions see the same scaled objectives.
 
     ``Command.diagnostics`` holds ``"alpha/<objective name>"`` for every inequality of the
     arm and vehicle lists.
@@ -184,9 +189,13 @@ class SimettiDP(Method):
         veh_levels = stack.vehicle_levels or stack.levels
         if why := check_columns(stack, arm_levels) or check_columns(stack, veh_levels):
             return Command.failure(stack, why)
-        arm_terms, alphas = compute_level_terms(arm_levels, p.activation, p.reference_point)
+        arm_terms, alphas = compute_level_terms(
+            arm_levels, p.activation, p.reference_point, p.row_scaling, p.scale_floor
+        )
         law = compute_arm_law_numpy(arm_terms, stack.n_arm, p)
-        veh_terms, valphas = compute_level_terms(veh_levels, p.activation, p.reference_point)
+        veh_terms, valphas = compute_level_terms(
+            veh_levels, p.activation, p.reference_point, p.row_scaling, p.scale_floor
+        )
         alphas.update(valphas)
         if stack.vehicle_tick:
             v_out = compute_vehicle_velocity_numpy(veh_terms, law, stack.n_arm, p)
@@ -232,6 +241,8 @@ class SimettiDP(Method):
             shape,
             p.singular_threshold,
             p.singular_damping,
+            p.scale_code,
+            p.scale_floor,
             qdot,
             v_out,
             alpha_a,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from test_simetti import equality_stack, lexicographic_reference
@@ -13,8 +15,9 @@ from methods.classical import Classical
 
 @pytest.mark.parametrize("seed", range(10))
 def test_equality_hierarchy_agrees_with_lexicographic_least_squares(seed):
-    st = equality_stack(seed)
-    np.testing.assert_allclose(Classical().solve(st).y, lexicographic_reference(st), atol=1e-8)
+    st = equality_stack(seed)  # eta = 0.01: away from near-conflicts the hierarchy is exact
+    y = Classical(singular_threshold=0.01).solve(st).y
+    np.testing.assert_allclose(y, lexicographic_reference(st), atol=1e-8)
 
 
 def _row(j: int) -> np.ndarray:
@@ -65,3 +68,31 @@ def test_invalid_parameters_are_rejected():
         Classical(interior_fraction=-1)
     with pytest.raises(TypeError, match="interior_fraction"):
         Classical(damping=0.1)
+    with pytest.raises(ValueError, match="spectral"):
+        Classical(row_scaling="max")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_objective_scaling_does_not_change_the_undamped_solution(seed):
+    st = equality_stack(seed)
+    scaled = dataclasses.replace(
+        st,
+        levels=tuple(
+            Level(
+                lv.name,
+                tuple(
+                    dataclasses.replace(o, value=f * o.value, jacobian=f * o.jacobian)
+                    for o in lv.objectives
+                ),
+            )
+            for lv, f in zip(st.levels, (0.05, 20.0, 1.0, 3.0, 0.2), strict=False)
+        ),
+    )
+    kw = {"singular_threshold": 1e-9, "singular_damping": 1e-12}
+    raw = Classical(row_scaling="none", **kw).solve(scaled).y
+    for scaling in ("spectral", "frobenius"):
+        np.testing.assert_allclose(
+            Classical(row_scaling=scaling, **kw).solve(scaled).y, raw, atol=1e-8
+        )
+    # with the default damping, the command no longer depends on the objectives' units
+    np.testing.assert_allclose(Classical().solve(scaled).y, Classical().solve(st).y, atol=1e-10)

@@ -10,7 +10,7 @@ import pytest
 from bench.contract import Level, Objective, Stack
 from bench.testing import LevelSpec, paper_like_specs, random_stack
 from methods._activation import LevelTerms, compute_activation, compute_level_terms
-from methods._pinv import p_bar, regularized_pinv
+from methods._pinv import objective_scale, p_bar, regularized_pinv
 from methods.simetti import Simetti, solve_recursion_numpy
 
 RNG_SPECS = [
@@ -51,6 +51,8 @@ def equality_stack(seed: int) -> Stack:
         {},
         {"activation": "smoothstep", "reference_point": "bound"},
         {"singular_shape": "quadratic", "singular_threshold": 0.5},
+        {"row_scaling": "none"},
+        {"row_scaling": "frobenius", "singular_threshold": 0.1, "singular_damping": 0.01},
     ],
 )
 def test_numba_kernel_agrees_with_numpy_reference(variant):
@@ -116,10 +118,13 @@ def test_inactive_row_does_not_damp_a_parallel_active_row():
 
 @pytest.mark.parametrize("seed", range(10))
 def test_equality_hierarchy_agrees_with_lexicographic_least_squares(seed):
+    # the default eta = 0.3 damps any row that keeps less than 30 % of its own norm after the
+    # higher levels; away from such near-conflicts (eta = 0.01 here) the hierarchy is exact
     st = equality_stack(seed)
     ref = lexicographic_reference(st)
     for backend in ("numba", "numpy"):
-        np.testing.assert_allclose(Simetti(backend=backend).solve(st).y, ref, atol=1e-8)
+        y = Simetti(backend=backend, singular_threshold=0.01).solve(st).y
+        np.testing.assert_allclose(y, ref, atol=1e-8)
 
 
 def _sweep_stack(value: float, rng_seed: int = 3) -> Stack:
@@ -148,7 +153,9 @@ def test_output_is_lipschitz_across_the_band_whereas_binary_switch_jumps():
     assert s1 / h1 < 50.0 and s2 / h2 < 50.0  # bounded |dy/dsigma|
     assert s2 < 0.6 * s1  # halving the step halves the largest change: Lipschitz
     assert b2 > 0.9 * b1  # the binary switch's jump does not shrink with the step
-    assert b2 > 100 * s2
+    # (with the default row scaling the smooth slope is about 1.4 here, the switch's jump 0.06;
+    # with row_scaling="none" about 22 and 3.1)
+    assert b2 > 20 * s2
 
 
 def test_output_is_lipschitz_in_alpha():
@@ -215,3 +222,99 @@ def test_invalid_parameters_list_the_valid_options():
         Simetti(backend="jax")
     with pytest.raises(ValueError, match="> 0"):
         Simetti(singular_damping=0.0)
+    with pytest.raises(ValueError, match="spectral"):
+        Simetti(row_scaling="max")
+    with pytest.raises(ValueError, match="> 0"):
+        Simetti(scale_floor=0.0)
+
+
+def test_defaults_depend_on_the_scaling():
+    assert (Simetti().params.singular_threshold, Simetti().params.singular_damping) == (0.3, 0.04)
+    raw = Simetti(row_scaling="none").params
+    assert (raw.singular_threshold, raw.singular_damping) == (0.05, 0.01)
+
+
+def _scaled_stack(seed: int, activation: str) -> Stack:
+    """Levels of very different row norms (0.05 to 20), as the paper's objectives."""
+    rng = np.random.default_rng(seed)
+    st = random_stack(
+        rng,
+        [
+            LevelSpec(2, kind="mixed", activation=activation),
+            LevelSpec(1),
+            LevelSpec(3),
+            LevelSpec(2),
+        ],
+    )
+    levels = []
+    for k, lv in enumerate(st.levels):
+        f = (0.05, 20.0, 1.0, 3.0)[k]
+        objs = tuple(
+            dataclasses.replace(
+                o, value=f * o.value, jacobian=f * o.jacobian, bound=f * o.bound, band=f * o.band
+            )
+            for o in lv.objectives
+        )
+        levels.append(Level(lv.name, objs))
+    return dataclasses.replace(st, levels=tuple(levels))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("activation", ["active", "inactive"])
+def test_objective_scaling_does_not_change_the_unregularized_solution(seed, activation):
+    # alpha in {0, 1} and no singular-value damping: a scalar row and its rate divided by the
+    # same c define the same constraint (eq. 26, 39), a vector objective scaled uniformly keeps
+    # its least-squares minimizer
+    st = _scaled_stack(seed, activation)
+    kw = {"singular_threshold": 1e-9, "singular_damping": 1e-12}
+    raw = Simetti(row_scaling="none", backend="numpy", **kw).solve(st).y
+    for scaling in ("spectral", "frobenius"):
+        for backend in ("numba", "numpy"):
+            got = Simetti(row_scaling=scaling, backend=backend, **kw).solve(st).y
+            np.testing.assert_allclose(got, raw, atol=1e-8)
+
+
+def test_scaled_one_row_is_eq_28_on_the_unit_row():
+    rng = np.random.default_rng(4)
+    eta, damping = 0.3, 0.04
+    for scale in (20.0, 1.0, 0.05):
+        jac = scale * rng.standard_normal((1, 11))
+        for value in (0.08, 0.062, 0.04):  # inactive, in the band, past the bound
+            o = Objective("mu", "lower", [value], jac, bound=0.05, band=0.03, gain=0.5)
+            st = Stack((Level("mu", (o,)),), n_arm=7, n_vehicle=4, dt=0.01)
+            terms, _ = compute_level_terms(st.levels)
+            (_, (a,), (ref,)) = terms[0]
+            c = objective_scale(jac)
+            assert c == pytest.approx(np.linalg.norm(jac))
+            h = jac / c  # unit row: eq. (28) with ||h|| = 1 and reference ref / c
+            den = a * a + (1 - a) + p_bar(np.array([a]), eta, damping)[0] * 0.0
+            expected = (a * h.T / den * a * ref / c).ravel()
+            y = Simetti(singular_threshold=eta, singular_damping=damping).solve(st).y
+            np.testing.assert_allclose(y, expected, atol=1e-14)
+            raw = Simetti(row_scaling="none", singular_threshold=1e-9).solve(st).y
+            if a in (0.0, 1.0):  # the unscaled, unregularized limit: the same command
+                np.testing.assert_allclose(y, raw, atol=1e-12)
+
+
+def test_scaling_makes_the_regularization_independent_of_the_objective_unit():
+    base = _scaled_stack(0, "active")
+    for f in (0.01, 1.0, 100.0):  # the same objectives expressed in another unit
+        lv = base.levels[0]
+        objs = tuple(
+            dataclasses.replace(
+                o, value=f * o.value, jacobian=f * o.jacobian, bound=f * o.bound, band=f * o.band
+            )
+            for o in lv.objectives
+        )
+        st = dataclasses.replace(base, levels=(Level(lv.name, objs), *base.levels[1:]))
+        np.testing.assert_allclose(Simetti().solve(st).y, Simetti().solve(base).y, atol=1e-10)
+
+
+def test_zero_row_stays_zero_under_scaling():
+    row = np.zeros((1, 11))
+    o = Objective("flat", "lower", [0.0], row, bound=0.05, band=0.03, gain=1.0)
+    st = Stack((Level("flat", (o,)),), n_arm=7, n_vehicle=4, dt=0.01)
+    assert objective_scale(row) == pytest.approx(1e-3)
+    for backend in ("numba", "numpy"):
+        cmd = Simetti(backend=backend).solve(st)
+        assert cmd.ok and not cmd.y.any()

@@ -37,10 +37,18 @@ def _split_lists(st):
     return dataclasses.replace(st, arm_levels=arm, vehicle_levels=st.levels)
 
 
-@pytest.mark.parametrize("arm_velocity", ["measured", "computed"])
-def test_numba_kernel_agrees_with_numpy_reference(arm_velocity):
-    nb = SimettiDP(arm_velocity=arm_velocity)
-    ref = SimettiDP(arm_velocity=arm_velocity, backend="numpy")
+@pytest.mark.parametrize(
+    ("arm_velocity", "scaling"),
+    [
+        ("measured", "spectral"),
+        ("computed", "spectral"),
+        ("measured", "none"),
+        ("computed", "frobenius"),
+    ],
+)
+def test_numba_kernel_agrees_with_numpy_reference(arm_velocity, scaling):
+    nb = SimettiDP(arm_velocity=arm_velocity, row_scaling=scaling)
+    ref = SimettiDP(arm_velocity=arm_velocity, backend="numpy", row_scaling=scaling)
     errors = []
     for seed in range(45):
         st = _stack(seed, vehicle_tick=seed % 3 != 0)
@@ -57,7 +65,7 @@ def test_numba_kernel_agrees_with_numpy_reference(arm_velocity):
 def test_arm_law_equals_the_arm_hierarchy_solved_at_any_fixed_vehicle_velocity(seed):
     st = _stack(seed)
     na = st.n_arm
-    terms, _ = compute_level_terms(st.levels)
+    terms, _ = compute_level_terms(st.levels, row_scaling=PaperParams().row_scaling)
     law = compute_arm_law_numpy(terms, na, PaperParams())
     method = SimettiDP(arm_velocity="measured")
     for v in np.random.default_rng(seed).standard_normal((4, st.n_vehicle)):
@@ -73,7 +81,7 @@ def test_arm_law_equals_the_arm_hierarchy_solved_at_any_fixed_vehicle_velocity(s
 def test_computed_velocity_is_the_forward_substitution_of_eq_55(seed):
     st = _stack(seed)
     computed = SimettiDP(arm_velocity="computed").solve(st)
-    terms, _ = compute_level_terms(st.levels)
+    terms, _ = compute_level_terms(st.levels, row_scaling=PaperParams().row_scaling)
     law = compute_arm_law_numpy(terms, st.n_arm, PaperParams())
     np.testing.assert_allclose(computed.qdot, law.rho + law.p @ computed.v, atol=1e-10)
     # the measured-velocity law at v_measured = v_bar is the same command
@@ -84,7 +92,7 @@ def test_computed_velocity_is_the_forward_substitution_of_eq_55(seed):
 def test_vehicle_velocity_solves_the_vehicle_hierarchy_with_the_arm_law_substituted():
     st = _stack(1)
     na = st.n_arm
-    terms, _ = compute_level_terms(st.levels)
+    terms, _ = compute_level_terms(st.levels, row_scaling=PaperParams().row_scaling)
     law = compute_arm_law_numpy(terms, na, PaperParams())
     vterms = [
         LevelTerms(j[:, na:] + j[:, :na] @ law.p, a, r - j[:, :na] @ law.rho) for j, a, r in terms
@@ -118,11 +126,30 @@ def test_arm_only_ticks_hold_the_vehicle_command(arm_velocity):
 
 def test_vehicle_moves_only_when_the_arm_cannot_do_it_alone():
     # one arm-reachable equality: the arm does it and v stays zero (section 4.2)
+    # (eta = 0.01: with the default 0.3 an arm row keeping less than 30 % of the full row's
+    # norm is damped, and the vehicle then takes up the small remainder)
     st = random_stack(np.random.default_rng(0), [LevelSpec(3)])
-    cmd = SimettiDP().solve(dataclasses.replace(st, v_measured=np.zeros(4)))
+    cmd = SimettiDP(singular_threshold=0.01).solve(dataclasses.replace(st, v_measured=np.zeros(4)))
     np.testing.assert_allclose(cmd.v, 0.0, atol=1e-10)
 
 
 def test_invalid_arm_velocity_lists_the_options():
     with pytest.raises(ValueError, match="measured"):
         SimettiDP(arm_velocity="guessed")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_objective_scaling_does_not_change_the_unregularized_dp_solution(seed):
+    # equality levels (alpha = 1), no singular-value damping: each recursion is a sequence
+    # of least-squares problems whose minimizers a uniform scale per objective keeps
+    rng = np.random.default_rng(seed)
+    st = random_stack(rng, [LevelSpec(int(m)) for m in rng.choice([1, 2, 3], size=3)])
+    # (rows the arm fulfils alone have F_i = 0 exactly in the vehicle recursion; a tiny eta
+    # still damps those, scaled or not)
+    kw = {"singular_threshold": 1e-6, "singular_damping": 1e-8, "backend": "numpy"}
+    raw = SimettiDP(row_scaling="none", **kw).solve(st)
+    assert raw.ok, raw.reason
+    for scaling in ("spectral", "frobenius"):
+        scaled = SimettiDP(row_scaling=scaling, **kw).solve(st)
+        assert scaled.ok, scaled.reason
+        np.testing.assert_allclose(scaled.y, raw.y, atol=1e-7)
