@@ -13,7 +13,11 @@ then freeze the optimum (:func:`methods._qp_formulation.freeze_level`): the equa
 at their achieved values (ref plus optimal slack), the inequality bounds widened to include
 the achieved ``C y*``. Kanoun's slack formulation keeps every QP feasible by construction
 and avoids the degeneracy of accumulating active bounds as equalities. The final y is that
-of the last non-empty level. ``eps`` (``regularization``, default 1e-10) keeps each QP
+of the last non-empty level. A level without equality rows whose inequality rows the
+current y (of an earlier level) already meets is frozen without solving its QP: y attains
+its optimum, zero cost, and freezing it gives the same constraints as the QP's answer would
+(on the paper's start state this skips 5 of its 10 level QPs). ``eps`` (``regularization``,
+default 1e-10) keeps each QP
 strictly convex and makes the answer close to minimum-norm where the hierarchy leaves
 freedom.
 
@@ -40,7 +44,7 @@ After the last level an extra QP ``min ||y||^2`` over the optimal set of all lev
 step and the exact pseudo-inverse give.
 
 Run ``python -m methods.cascade_qp`` for the solve times of the QP methods on the
-paper-like random stack.
+paper-like random stack and on the paper's stack at its start state.
 """
 
 from __future__ import annotations
@@ -130,6 +134,14 @@ class _Cascade(Method):
         for k, task in enumerate(tasks):
             if not task.m:
                 continue
+            if not task.m_eq:
+                cy = task.C @ y
+                if bool(((cy >= task.l) & (cy <= task.u)).all()):
+                    # y already meets every row: it attains the level's optimum (zero
+                    # cost) and freezing gives the same constraints; no QP needed
+                    frozen = freeze_level(frozen, task, y)
+                    solved += 1
+                    continue
             try:
                 y_k, reason = self._solve_level(k, task, frozen)
             except Exception as exc:  # a solver extension raising must not stop the run
@@ -501,6 +513,25 @@ class CascadeQpCvxpy(_Cascade):
         return np.asarray(y.value, dtype=float), ""
 
 
+def paper_start_stack() -> Stack:
+    """The Stack of the paper's scenario (``paper_sim``, seed 0) at its start state."""
+    from scenarios.catalog import build_configs, get_scenario
+    from scenarios.priorities import StackBuilder
+    from scenarios.robot import RobotKinematics
+    from scenarios.world import World
+
+    wcfg, params, prio = build_configs(get_scenario("paper_sim"), 0)
+    world = World(wcfg, seed=0)
+    builder = StackBuilder(RobotKinematics(wcfg.variant), params, prio)
+    return builder.build(
+        world.estimate(),
+        dt=world.arm_dt,
+        vehicle_tick=True,
+        v_held=np.zeros(world.n_vehicle),
+        time=0.0,
+    )
+
+
 def compute_solve_times(
     names: tuple[str, ...] = (
         "hqp_daqp",
@@ -510,18 +541,21 @@ def compute_solve_times(
     ),
     repeats: int = 300,
     seed: int = 0,
+    stack: Stack | None = None,
 ) -> dict[str, tuple[float, float]]:
-    """Median and 99th-percentile solve time [s] on the paper-like random stack.
+    """Median and 99th-percentile solve time [s] of each method on one stack.
 
     The methods are timed interleaved (one solve of each per round) in this process, after
-    an untimed ``setup``, on ``random_stack(np.random.default_rng(seed), paper_like_specs())``.
+    an untimed ``setup``, on ``stack`` (default: the paper-like random stack
+    ``random_stack(np.random.default_rng(seed), paper_like_specs())``).
     """
     import time
 
     from bench.registry import make_method
     from bench.testing import paper_like_specs, random_stack
 
-    stack = random_stack(np.random.default_rng(seed), paper_like_specs())
+    if stack is None:
+        stack = random_stack(np.random.default_rng(seed), paper_like_specs())
     methods = {name: make_method(name) for name in names}
     for m in methods.values():
         m.setup(stack)
@@ -537,5 +571,28 @@ def compute_solve_times(
 
 
 if __name__ == "__main__":
-    for _name, (_med, _p99) in compute_solve_times().items():
-        print(f"{_name:24s} median {_med * 1e6:8.1f} us   p99 {_p99 * 1e6:8.1f} us")
+    import time as _time
+
+    def _probe() -> float:
+        """Calibration: median time of a 13x13 matmul loop [us] (the host's speed drifts)."""
+        a = np.ones((13, 13))
+        ts = []
+        for _ in range(200):
+            t0 = _time.perf_counter()
+            for _ in range(100):
+                a @ a
+            ts.append(_time.perf_counter() - t0)
+        return float(np.median(ts)) * 1e6 / 100
+
+    from bench.testing import paper_like_specs as _specs
+    from bench.testing import random_stack as _random_stack
+
+    _stacks = {
+        "paper-like random stack (seed 0)": _random_stack(np.random.default_rng(0), _specs()),
+        "paper_sim start state": paper_start_stack(),
+    }
+    print(f"calibration probe: 13x13 matmul {_probe():.2f} us")
+    for _label, _stack in _stacks.items():
+        print(f"{_label}:")
+        for _name, (_med, _p99) in compute_solve_times(stack=_stack).items():
+            print(f"  {_name:24s} median {_med * 1e6:8.1f} us   p99 {_p99 * 1e6:8.1f} us")

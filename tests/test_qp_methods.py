@@ -17,8 +17,15 @@ import pytest
 from bench.contract import Level, Objective, Stack
 from bench.registry import make_method
 from bench.testing import LevelSpec, paper_like_specs, random_stack
-from methods._qp_formulation import build_tasks, level_residuals
-from methods.hqp_daqp import build_hierarchy, compute_equal_norm_rotation, lexicographic_optimum
+from methods._qp_formulation import FormulationOptions, build_tasks, level_residuals
+from methods.hqp_daqp import (
+    build_hierarchy,
+    build_hierarchy_fast,
+    compute_equal_norm_rotation,
+    lexicographic_optimum,
+    solve_hierarchy,
+    verify_lexicographic,
+)
 
 TIGHT = {
     "cascade_qp.proxsuite": {"eps_abs": 1e-11, "regularization": 1e-12},
@@ -133,8 +140,8 @@ def test_daqp_own_row_normalization_weighs_rows_differently() -> None:
     # level 0 fixes y0; level 1 then has two conflicting rows of norms ~1.4 and ~10 in the
     # remaining freedom: "exact" gives the unweighted optimum, DAQP's own row normalization
     # a visibly different point
-    l0 = Objective("fix", "equality", np.array([0.0]), [[1.0, 0.0]], gain=1.0)
-    l1 = Objective("eq", "equality", np.array([-1.0, 0.0]), [[1.0, 1.0], [10.0, 1.0]])
+    l0 = Objective("fix", "equality", np.array([0.0]), np.array([[1.0, 0.0]]), gain=1.0)
+    l1 = Objective("eq", "equality", np.array([-1.0, 0.0]), np.array([[1.0, 1.0], [10.0, 1.0]]))
     stack = Stack((Level("A", (l0,)), Level("B", (l1,))), n_arm=1, n_vehicle=1, dt=0.01)
     exact = make_method("hqp_daqp").solve(stack)
     raw = make_method("hqp_daqp", row_normalization="daqp").solve(stack)
@@ -182,7 +189,7 @@ def test_absurd_stack_fails_with_a_reason_not_an_exception(name: str) -> None:
 
 
 def test_weighted_qp_infeasible_hard_limits_fail_with_a_reason() -> None:
-    row = [[1.0, 0.0]]
+    row = np.array([[1.0, 0.0]])
     lo = Objective("joint_limit_lo", "lower", np.array([-1.0]), row, 0.0, 0.1, 1.0)  # y0 >= 1
     up = Objective("joint_limit_up", "upper", np.array([1.0]), row, 0.0, 0.1, 1.0)  # y0 <= -1
     stack = Stack((Level("joint_limits", (lo, up)),), n_arm=1, n_vehicle=1, dt=0.01)
@@ -225,3 +232,98 @@ def test_invalid_parameters_list_the_options() -> None:
         make_method("hqp_daqp", row_normalization="none")
     with pytest.raises(TypeError):
         make_method("cascade_qp", bogus=1)
+
+
+@pytest.mark.parametrize("row_normalization", ["exact", "daqp"])
+def test_fast_builder_matches_the_reference_builder(row_normalization: str) -> None:
+    # same blocks, senses and levels; rows may differ by a rotation within a multi-row
+    # equality level (Jacobi vs SVD), which leaves every level's cost unchanged
+    rng = np.random.default_rng(21)
+    options = (FormulationOptions(), FormulationOptions("activation", "in_band"))
+    for i in range(40):
+        stack = random_stack(rng, _random_specs(rng) if i else paper_like_specs())
+        for opts in options:
+            ref = build_hierarchy(build_tasks(stack, opts), stack.n, 1.0, row_normalization)
+            fast = build_hierarchy_fast(stack, opts, 1.0, row_normalization)
+            assert fast.A.shape == ref.A.shape and fast.levels == ref.levels
+            np.testing.assert_array_equal(fast.break_points, ref.break_points)
+            np.testing.assert_array_equal(fast.sense, ref.sense)
+            np.testing.assert_allclose(fast.A.T @ fast.A, ref.A.T @ ref.A, atol=1e-10)
+            y_ref, _, _ = solve_hierarchy(ref, 1e-9, 1e-6, 1000)
+            y_fast, _, _ = solve_hierarchy(fast, 1e-9, 1e-6, 1000, check=False)
+            assert y_ref is not None and y_fast is not None
+            np.testing.assert_allclose(
+                level_residuals(stack, y_fast, opts), level_residuals(stack, y_ref, opts), atol=1e-5
+            )
+
+
+def test_both_builders_solve_equality_hierarchies_exactly() -> None:
+    rng = np.random.default_rng(8)
+    fast, ref = make_method("hqp_daqp"), make_method("hqp_daqp", builder="numpy")
+    for _ in range(6):
+        sizes = [int(s) for s in rng.integers(1, 5, size=int(rng.integers(2, 5)))]
+        specs = [LevelSpec(rows=s, rank=max(1, s - 1) if s > 2 else None) for s in sizes]
+        stack = random_stack(rng, specs)
+        exact = reference_lexicographic(stack)
+        np.testing.assert_allclose(fast.solve(stack).y, exact, atol=1e-8)
+        np.testing.assert_allclose(ref.solve(stack).y, exact, atol=1e-8)
+
+
+def test_mixed_level_with_one_equality_row_is_unweighted() -> None:
+    # one level: an equality row of norm 3 against a conflicting lower bound of norm 1;
+    # the unweighted optimum of (3 y0 - 3)^2 + max(0, 2 - y0)^2 is y0 = 1.1
+    eq = Objective("eq", "equality", np.array([-3.0]), np.array([[3.0, 0.0]]), gain=1.0)
+    lo = Objective("lo", "lower", np.array([-2.0]), np.array([[1.0, 0.0]]), 0.0, 0.1, 1.0)
+    stack = Stack((Level("L", (eq, lo)),), n_arm=1, n_vehicle=1, dt=0.01)
+    for builder in ("numba", "numpy"):
+        cmd = make_method("hqp_daqp", builder=builder).solve(stack)
+        assert cmd.ok, cmd.reason
+        np.testing.assert_allclose(cmd.y, [1.1, 0.0], atol=1e-6)
+
+
+def test_zero_rows_and_absurd_entries_in_the_fast_builder() -> None:
+    zero = Objective("flat", "upper", np.array([0.5]), np.array([[0.0, 0.0]]), 0.0, 0.1, 1.0)
+    eq = Objective("eq", "equality", np.array([1.0]), np.array([[1.0, 1.0]]), gain=1.0)
+    stack = Stack((Level("A", (zero,)), Level("B", (eq,))), n_arm=1, n_vehicle=1, dt=0.01)
+    hqp = build_hierarchy_fast(stack)
+    ref = build_hierarchy(build_tasks(stack), stack.n, 1.0)
+    np.testing.assert_array_equal(hqp.break_points, ref.break_points)  # empty first block
+    cmd = make_method("hqp_daqp").solve(stack)
+    assert cmd.ok and abs(cmd.y.sum() + 1.0) < 1e-8
+    with pytest.raises(ValueError, match="'L'"):
+        build_hierarchy_fast(_absurd_stack())
+    cmd = make_method("hqp_daqp", builder="numpy").solve(_absurd_stack())
+    assert not cmd.ok and cmd.reason
+
+
+def test_verification_accepts_daqp_answers_and_rejects_perturbed_ones() -> None:
+    rng = np.random.default_rng(9)
+    accepted = 0
+    for _ in range(20):
+        stack = random_stack(rng, _random_specs(rng))
+        tasks = build_tasks(stack)
+        y, _, _ = solve_hierarchy(build_hierarchy_fast(stack), 1e-9, 1e-6, 1000, check=False)
+        assert y is not None
+        accepted += verify_lexicographic(tasks, y) < 0
+        d = rng.standard_normal(y.size)
+        worse = y + 1e-4 * d / np.linalg.norm(d)
+        r, r_worse = level_residuals(stack, y), level_residuals(stack, worse)
+        diff = [k for k, (a, b) in enumerate(zip(r, r_worse, strict=True)) if abs(a - b) > 1e-7]
+        first = diff[0] if diff else None
+        if first is not None and r_worse[first] > r[first]:  # lexicographically worse
+            k = verify_lexicographic(tasks, worse)
+            assert 0 <= k <= first
+    assert accepted >= 18
+
+
+def test_oracle_skips_the_cascade_when_daqp_is_verified(monkeypatch: pytest.MonkeyPatch) -> None:
+    stack = random_stack(np.random.default_rng(0), paper_like_specs())
+    _, r_full = lexicographic_optimum(stack, verify=False)
+    from methods import cascade_qp
+
+    def _no_cascade(self: object, stack: Stack) -> None:
+        raise AssertionError("the cascade ran although DAQP's answer was verified")
+
+    monkeypatch.setattr(cascade_qp.CascadeQpProxsuite, "solve", _no_cascade)
+    _, r = lexicographic_optimum(stack)
+    np.testing.assert_allclose(r, r_full, atol=1e-7)
