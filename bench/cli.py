@@ -5,6 +5,9 @@ Verbs::
     list methods|scenarios|suites
     run --suite S [--methods ...] [--scenarios ...] [--seeds N] [--out DIR] [--force]
         [--executor local|dask] [--address ADDR] [--workers N] [--duration T]
+        [--config FILE.toml] [--set KEY=VALUE ...]
+    render --scenario S --method M [--out FILE.mp4|.gif] [--duration T] [--fps 20]
+        [--width 640 --height 480]
     report DIR
     perf [--json FILE]
 """
@@ -63,15 +66,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
         executor = DaskExecutor(args.address)
     else:
         executor = LocalExecutor(args.workers)
-    cfg = SweepConfig(
-        suite=args.suite,
-        scenarios=tuple(args.scenarios or ()),
-        methods=tuple(args.methods or ()),
-        seeds=args.seeds,
-        duration=args.duration,
-        time_limit=args.time_limit,
-    )
-    out = args.out or os.path.join("out", args.suite)
+    if args.config or args.set:
+        from bench.config import ConfigError, config_from_dict, load_config_args
+
+        try:
+            raw, source = load_config_args(args.config, _run_flags(args), args.set or ())
+            cfg = config_from_dict(raw, source)
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    elif not args.suite:
+        print("error: run needs --suite or --config FILE", file=sys.stderr)
+        return 2
+    else:
+        cfg = SweepConfig(
+            suite=args.suite,
+            scenarios=tuple(args.scenarios or ()),
+            methods=tuple(args.methods or ()),
+            seeds=args.seeds,
+            duration=args.duration,
+            time_limit=600.0 if args.time_limit is None else args.time_limit,
+        )
+    out = args.out or os.path.join("out", cfg.suite)
     try:
         summary = run_sweep(
             cfg, out, executor=executor, force=args.force, progress=not args.no_progress
@@ -83,6 +99,45 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{summary['ran']} run(s) done ({summary['failed']} failed), {summary['skipped']} "
         f"skipped as already finished; results in {summary['out']} "
         f"(report: {os.path.join(summary['out'], 'report.md')})"
+    )
+    return 0
+
+
+def _run_flags(args: argparse.Namespace) -> dict[str, object]:
+    """The selection flags of ``run`` that were given (they override a config file)."""
+    flags = {
+        "suite": args.suite,
+        "scenarios": args.scenarios,
+        "methods": args.methods,
+        "seeds": args.seeds,
+        "duration": args.duration,
+        "time_limit": args.time_limit,
+    }
+    return {k: v for k, v in flags.items() if v is not None}
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from bench.render import RenderError, render_video
+
+    try:
+        info = render_video(
+            args.scenario,
+            args.method,
+            args.out,
+            duration=args.duration,
+            fps=args.fps,
+            width=args.width,
+            height=args.height,
+            seed=args.seed,
+            progress=not args.no_progress,
+        )
+    except RenderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"wrote {info['out']}: {info['frames']} frames at {info['fps']:g} fps "
+        f"({info['width']}x{info['height']} px), run status {info['status']}, "
+        f"{info['wall_s']:.1f} s wall ({info['frames_per_wall_s']:.1f} frames/s)"
     )
     return 0
 
@@ -115,7 +170,14 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("what", choices=LIST_KINDS)
     pl.set_defaults(func=_cmd_list)
     pr = sub.add_parser("run", help="run a sweep")
-    pr.add_argument("--suite", required=True)
+    pr.add_argument("--suite", help="suite name (or `suite = ...` in --config)")
+    pr.add_argument("--config", metavar="FILE", help="TOML configuration file (bench/config.py)")
+    pr.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a configuration key, e.g. world.current.mean_speed=0.3 (repeatable)",
+    )
     pr.add_argument("--methods", nargs="+")
     pr.add_argument("--scenarios", nargs="+")
     pr.add_argument("--seeds", type=int)
@@ -125,9 +187,20 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--address", help="Dask scheduler address for --executor dask")
     pr.add_argument("--workers", type=int, default=2, help="local worker processes (2)")
     pr.add_argument("--duration", type=float, help="override every scenario's duration [s]")
-    pr.add_argument("--time-limit", type=float, default=600.0, help="per-run wall limit [s]")
+    pr.add_argument("--time-limit", type=float, help="per-run wall limit [s] (600)")
     pr.add_argument("--no-progress", action="store_true")
     pr.set_defaults(func=_cmd_run)
+    pv = sub.add_parser("render", help="video of one closed-loop run (MP4 or GIF)")
+    pv.add_argument("--scenario", required=True)
+    pv.add_argument("--method", required=True)
+    pv.add_argument("--out", help="output .mp4 or .gif (default out/<scenario>__<method>.mp4)")
+    pv.add_argument("--duration", type=float, help="simulated time [s] (the scenario's)")
+    pv.add_argument("--fps", type=float, default=20.0, help="frames per simulated second (20)")
+    pv.add_argument("--width", type=int, default=640, help="frame width [px] (640)")
+    pv.add_argument("--height", type=int, default=480, help="frame height [px] (480)")
+    pv.add_argument("--seed", type=int, default=0)
+    pv.add_argument("--no-progress", action="store_true")
+    pv.set_defaults(func=_cmd_render)
     prep = sub.add_parser("report", help="regenerate report and figures from saved results")
     prep.add_argument("dir")
     prep.add_argument(

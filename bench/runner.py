@@ -19,9 +19,9 @@ from __future__ import annotations
 import math
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -29,6 +29,12 @@ import pandas as pd
 from bench.contract import Command, Method, Stack
 from bench.metrics import compute_metrics
 from bench.registry import make_method
+
+if TYPE_CHECKING:
+    from scenarios.world import World
+
+TickCallback = Callable[["World", Command, float], None]
+"""``on_tick(world, command, time)`` of :func:`run`: called after each world step [s]."""
 
 JOINTS = tuple(f"q{i}" for i in range(1, 8))
 TWIST = ("u", "v", "w", "p", "q", "r")
@@ -48,6 +54,8 @@ class RunSpec:
         method_params: keyword parameters of the method.
         world: extra world overrides (configuration files, ``--set``).
         objectives: extra objective-parameter overrides.
+        priorities: priority orderings replacing the scenario's (``centralized``, ``arm``,
+            ``vehicle``: lists of level names).
         duration: simulated time [s]; None for the scenario's own.
         fidelity_every: sample the priority-fidelity gap every this many vehicle ticks
             (0 disables it).
@@ -61,6 +69,7 @@ class RunSpec:
     method_params: Mapping[str, Any] = field(default_factory=dict)
     world: Mapping[str, Any] = field(default_factory=dict)
     objectives: Mapping[str, Any] = field(default_factory=dict)
+    priorities: Mapping[str, Any] = field(default_factory=dict)
     duration: float | None = None
     fidelity_every: int = 10
     time_limit: float = 600.0
@@ -89,6 +98,7 @@ class RunSpec:
             "method_params": to_plain(dict(self.method_params)),
             "world": to_plain(dict(self.world)),
             "objectives": to_plain(dict(self.objectives)),
+            "priorities": to_plain(dict(self.priorities)),
             "duration": self.duration,
             "fidelity_every": self.fidelity_every,
         }
@@ -141,19 +151,26 @@ class Recorder:
         return pd.DataFrame({k: [r.get(k, math.nan) for r in self.rows] for k in keys})
 
 
-def run(spec: RunSpec) -> RunResult:
+def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
     """Execute one run in this process and compute its metrics.
 
     Never raises for a method failure: the row's ``status`` is ``failed`` with a reason.
     Configuration errors (unknown names, bad parameters) do raise, before the loop.
+
+    Args:
+        spec: what to run.
+        on_tick: optional ``on_tick(world, command, time)`` called after each world step
+            with the command just applied and the new simulation time [s] (videos,
+            :mod:`bench.render`); it must not change the world.
     """
+    from scenarios.catalog import build_configs, get_scenario
     from scenarios.priorities import StackBuilder
+    from scenarios.robot import RobotKinematics
     from scenarios.world import World
 
-    from scenarios.catalog import build_configs, get_scenario
-    from scenarios.robot import RobotKinematics
-
-    scenario = get_scenario(spec.scenario).with_overrides(spec.world, spec.objectives)
+    scenario = get_scenario(spec.scenario).with_overrides(
+        spec.world, spec.objectives, priorities=spec.priorities
+    )
     wcfg, params, prio = build_configs(scenario, spec.seed)
     duration = float(spec.duration if spec.duration is not None else scenario.duration)
     method: Method = make_method(spec.method, **dict(spec.method_params))
@@ -267,6 +284,8 @@ def run(spec: RunSpec) -> RunResult:
         tw = time.perf_counter()
         world.step(cmd.qdot, cmd.v if vt else None)
         t_world += time.perf_counter() - tw
+        if on_tick is not None:
+            on_tick(world, cmd, world.time)
     del prev_cmd
     wall = time.perf_counter() - t_wall0
     trace = rec.frame()

@@ -37,6 +37,8 @@ class SweepConfig:
         method_params: per-method keyword parameters ``{method: {param: value}}``.
         world: world overrides applied to every scenario.
         objectives: objective-parameter overrides applied to every scenario.
+        priorities: priority orderings ``{"centralized"|"arm"|"vehicle": [level, ...]}``
+            replacing the scenarios' (see ``scenarios.priorities.Priorities.from_config``).
         duration: override of every scenario's duration [s].
         time_limit: wall-clock limit per run [s].
         fidelity_every: priority-fidelity sampling period [vehicle ticks], 0 = off.
@@ -49,6 +51,7 @@ class SweepConfig:
     method_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     world: Mapping[str, Any] = field(default_factory=dict)
     objectives: Mapping[str, Any] = field(default_factory=dict)
+    priorities: Mapping[str, Any] = field(default_factory=dict)
     duration: float | None = None
     time_limit: float = 600.0
     fidelity_every: int = 10
@@ -89,6 +92,7 @@ def plan(cfg: SweepConfig) -> list[RunSpec]:
             method_params=dict(cfg.method_params.get(m, {})),
             world=dict(cfg.world),
             objectives=dict(cfg.objectives),
+            priorities=dict(cfg.priorities),
             duration=cfg.duration,
             time_limit=cfg.time_limit,
             fidelity_every=cfg.fidelity_every,
@@ -101,7 +105,7 @@ def plan(cfg: SweepConfig) -> list[RunSpec]:
         raise SweepError("the selection is empty: no (scenario, method, seed) to run")
     # scenario configs are validated once per (scenario, seed) before anything runs
     for s in scen:
-        sc = get_scenario(s).with_overrides(cfg.world, cfg.objectives)
+        sc = get_scenario(s).with_overrides(cfg.world, cfg.objectives, priorities=cfg.priorities)
         for k in range(seeds):
             try:
                 build_configs(sc, k)
@@ -123,6 +127,7 @@ def config_of(cfg: SweepConfig) -> dict[str, Any]:
         "method_params": to_plain(dict(cfg.method_params)),
         "world": to_plain(dict(cfg.world)),
         "objectives": to_plain(dict(cfg.objectives)),
+        "priorities": to_plain(dict(cfg.priorities)),
         "duration": cfg.duration,
         "fidelity_every": cfg.fidelity_every,
     }

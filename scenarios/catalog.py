@@ -67,8 +67,13 @@ class Scenario:
         world: Mapping[str, Any] | None = None,
         objectives: Mapping[str, Any] | None = None,
         duration: float | None = None,
+        priorities: Mapping[str, Any] | None = None,
     ) -> Scenario:
-        """A copy with extra overrides (configuration files, ``--set``)."""
+        """A copy with extra overrides (configuration files, ``--set``).
+
+        ``priorities`` replaces whole orderings (``centralized``, ``arm``, ``vehicle``);
+        orderings it does not name keep the scenario's.
+        """
         return Scenario(
             name=self.name,
             description=self.description,
@@ -76,7 +81,7 @@ class Scenario:
             duration=self.duration if duration is None else float(duration),
             world={**flatten(self.world), **flatten(world or {})},
             objectives={**flatten(self.objectives), **flatten(objectives or {})},
-            priorities=self.priorities,
+            priorities={**dict(self.priorities), **dict(priorities or {})},
             sampler=self.sampler,
             paper=self.paper,
         )

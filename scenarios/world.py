@@ -830,6 +830,49 @@ class World:
             raise ValueError(f"{name!r} is not a site; available: {', '.join(self._site_names)}")
         return self.data.site_xpos[i].copy(), self.data.site_xmat[i].reshape(3, 3).copy()
 
+    _renderers: dict[tuple[int, int], mujoco.Renderer] | None = None  # by render(), by size
+
+    def render(self, camera: str, width: int = 640, height: int = 480) -> NDArray[np.uint8]:
+        """An RGB image of the current state seen from a camera of the model (offscreen).
+
+        The first call of each image size creates a ``mujoco.Renderer`` (kept for later
+        calls; the offscreen buffer of this world's model grows if needed). It needs an
+        OpenGL context: the backend is chosen by the ``MUJOCO_GL`` environment variable
+        (``egl`` or ``osmesa`` headless), read when ``mujoco`` is first imported;
+        :func:`bench.render.select_gl_backend` sets it. Rendering only reads the state,
+        so a rendered run is identical to an unrendered one.
+
+        Args:
+            camera: camera name, e.g. ``"overview"`` (environment) or ``"camera"`` (the
+                vehicle's downward-looking camera).
+            width: image width [px], >= 1.
+            height: image height [px], >= 1.
+
+        Returns:
+            (height, width, 3) uint8 array.
+
+        Raises:
+            ValueError: unknown camera (the message lists the cameras) or a bad size.
+            mujoco.FatalError, RuntimeError, ...: whatever MuJoCo raises when no OpenGL
+                context can be created.
+        """
+        m = self.model
+        cams = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(m.ncam)]
+        if camera not in cams:
+            raise ValueError(f"{camera!r} is not a camera; available: {', '.join(cams)}")
+        width, height = int(width), int(height)
+        if width < 1 or height < 1:
+            raise ValueError(f"image size must be positive, got {width}x{height} px")
+        if self._renderers is None:
+            self._renderers = {}
+        r = self._renderers.get((width, height))
+        if r is None:
+            m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
+            m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
+            r = self._renderers[width, height] = mujoco.Renderer(m, height=height, width=width)
+        r.update_scene(self.data, camera=camera)
+        return r.render()
+
     def forces(self) -> dict[str, Array]:
         """Generalized forces of the current state, for physics checks (copies).
 

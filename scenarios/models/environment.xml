@@ -24,6 +24,6 @@
       <site name="object" pos="0 0 0" size="0.02" rgba="1 0 0 1"/>
       <site name="grasp" pos="0 0 -0.125" size="0.02" rgba="0 1 0 1"/>
     </body>
-    <camera name="overview" pos="-1.0 -2.5 1.5" xyaxes="0.8 -0.6 0 -0.25 -0.33 -0.91" fovy="55"/>
+    <camera name="overview" pos="-1.0 -2.5 1.5" xyaxes="-0.771 0.636 0 0.267 0.324 -0.908" fovy="55"/>
   </worldbody>
 </mujoco>

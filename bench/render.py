@@ -1,0 +1,405 @@
+"""Videos of closed-loop runs: ``python -m bench render --scenario S --method M``.
+
+Each frame shows the environment's ``overview`` camera (``scenarios/models/environment.xml``)
+with the vehicle's downward-looking ``camera`` (``uvms.xml``) as an inset in the top-right
+corner, the simulation time, and one bar per inequality objective with its activation
+value ``alpha`` in [0, 1] (``Command.diagnostics["alpha/<objective>"]``; the fourteen
+joint-limit rows are shown as one bar, their maximum). Methods that report no activations
+get no bars.
+
+The run is the benchmark's own (:func:`bench.runner.run` with an ``on_tick`` callback), so
+a rendered run is the run that the benchmark measures; frames are taken at ``fps`` frames
+per *simulated* second, at t = 1/fps, 2/fps, ..., duration.
+
+Rendering is offscreen on the CPU through MuJoCo's ``Renderer`` (owned by
+:meth:`scenarios.world.World.render`). It needs an OpenGL context, chosen by the
+``MUJOCO_GL`` environment variable *before* ``mujoco`` is imported:
+:func:`select_gl_backend` sets ``MUJOCO_GL=egl`` when it is unset (software EGL from Mesa:
+Debian/Ubuntu packages ``libegl1`` and ``libgl1-mesa-dri``); ``MUJOCO_GL=osmesa`` needs
+``libosmesa6``. Without a working backend :class:`RenderError` names the packages.
+
+Output: ``.mp4`` (H.264 through ``imageio`` and the ffmpeg binary bundled in the
+``imageio-ffmpeg`` wheel; width and height even) or ``.gif`` (Pillow; every frame kept in
+memory as 8-bit palette images, so keep GIFs short and small).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bench.contract import Command
+
+if TYPE_CHECKING:
+    from scenarios.world import World
+
+Image = NDArray[np.uint8]
+
+GL_BACKENDS: tuple[str, ...] = ("egl", "osmesa", "glfw")
+DEFAULT_GL = "egl"
+GL_PACKAGES = (
+    "EGL (MUJOCO_GL=egl, the default here): apt-get install -y libegl1 libgl1-mesa-dri; "
+    "OSMesa (MUJOCO_GL=osmesa): apt-get install -y libosmesa6"
+)
+FORMATS: tuple[str, ...] = (".mp4", ".gif")
+OVERVIEW_CAMERA = "overview"
+VEHICLE_CAMERA = "camera"
+JOINT_LIMIT_PREFIX = "joint_limit"
+
+
+class RenderError(RuntimeError):
+    """No OpenGL backend, a missing video writer, or a bad render request."""
+
+
+def select_gl_backend() -> str:
+    """Choose MuJoCo's OpenGL backend: ``MUJOCO_GL`` if set, else ``egl`` (headless).
+
+    Must run before ``mujoco`` is first imported in the process (MuJoCo reads the variable
+    once, on import).
+
+    Returns:
+        The backend name.
+
+    Raises:
+        RenderError: ``mujoco`` was imported already with no backend chosen and no display
+            (its default, GLFW, would need one), or ``MUJOCO_GL`` is not a known backend.
+    """
+    backend = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if backend:
+        if backend not in GL_BACKENDS:
+            raise RenderError(
+                f"MUJOCO_GL={backend!r} is not a rendering backend; use one of "
+                f"{', '.join(GL_BACKENDS)}"
+            )
+        return backend
+    if "mujoco" in sys.modules:
+        if os.environ.get("DISPLAY"):
+            return "glfw"
+        raise RenderError(
+            "mujoco was imported before an OpenGL backend was chosen and there is no "
+            "display: start Python with MUJOCO_GL=egl (or osmesa) in the environment"
+        )
+    os.environ["MUJOCO_GL"] = DEFAULT_GL
+    return DEFAULT_GL
+
+
+def gl_error(backend: str, exc: BaseException) -> RenderError:
+    """The error raised when no OpenGL context could be created, naming the packages."""
+    return RenderError(
+        f"no OpenGL context for offscreen rendering with MUJOCO_GL={backend} "
+        f"({type(exc).__name__}: {exc}). Install a backend's system packages: {GL_PACKAGES}"
+    )
+
+
+def probe_gl(width: int = 64, height: int = 48) -> str:
+    """Render one small frame of the 4-DOF scene; returns the backend that worked.
+
+    Raises:
+        RenderError: when no OpenGL context can be created (naming the packages).
+    """
+    backend = select_gl_backend()
+    from scenarios.world import World, WorldConfig
+
+    world = World(WorldConfig.ideal())
+    try:
+        img = world.render(OVERVIEW_CAMERA, width, height)
+    except Exception as exc:
+        raise gl_error(backend, exc) from exc
+    if img.shape != (height, width, 3):
+        raise RenderError(f"renderer returned shape {img.shape}, expected {(height, width, 3)}")
+    return backend
+
+
+# --- frame composition -------------------------------------------------------------------
+
+
+def activations(diagnostics: Mapping[str, float]) -> dict[str, float]:
+    """``{label: alpha}`` of a command's diagnostics (joint limits merged: their maximum)."""
+    out: dict[str, float] = {}
+    for key, val in diagnostics.items():
+        if not key.startswith("alpha/"):
+            continue
+        name = key[len("alpha/") :]
+        x = float(val)
+        if name.startswith(JOINT_LIMIT_PREFIX):
+            out["joint limits (max)"] = max(x, out.get("joint limits (max)", 0.0))
+        else:
+            out[name] = x
+    return out
+
+
+def compose_frame(
+    overview: Image,
+    inset: Image,
+    alphas: Mapping[str, float],
+    title: str,
+) -> Image:
+    """One video frame: overview, inset top-right, title top-left, alpha bars bottom-left.
+
+    Args:
+        overview: (H, W, 3) uint8 image of the overview camera.
+        inset: (h, w, 3) uint8 image of the vehicle camera, h < H, w < W.
+        alphas: activation values in [0, 1] by label (bars in this order).
+        title: one line of text (scenario, method, time).
+
+    Returns:
+        (H, W, 3) uint8 frame.
+    """
+    from PIL import Image as PILImage
+    from PIL import ImageDraw, ImageFont
+
+    height, width = overview.shape[:2]
+    frame = overview.copy()
+    ih, iw = inset.shape[:2]
+    pad = max(2, width // 160)
+    y0, x0 = pad, width - iw - pad
+    frame[y0 - 1 : y0 + ih + 1, x0 - 1 : x0 + iw + 1] = 255
+    frame[y0 : y0 + ih, x0 : x0 + iw] = inset
+    img = PILImage.fromarray(frame)
+    draw = ImageDraw.Draw(img, "RGBA")
+    size = max(8, height // 36)
+    try:
+        font: Any = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: fixed-size bitmap font
+        font = ImageFont.load_default()
+    draw.text((pad + 1, pad), title, fill=(255, 255, 255, 255), font=font)
+    draw.text((x0 + 2, y0 + ih - size - 2), "vehicle camera", fill=(255, 255, 255), font=font)
+    if alphas:
+        row = size + 3
+        labels = [name.replace("_", " ")[:20] for name in alphas]
+        label_w = int(max(draw.textlength(lb, font=font) for lb in labels)) + 2 * pad
+        bar_w = max(20, width // 8)
+        value_w = int(draw.textlength("0.00", font=font))
+        top = height - pad - row * (len(alphas) + 1)
+        draw.rectangle(
+            (pad, top - 2, pad + 2 + label_w + bar_w + 2 * pad + value_w, height - pad),
+            fill=(0, 0, 0, 150),
+        )
+        draw.text((pad + 2, top), "activation alpha", fill=(255, 255, 255), font=font)
+        for k, (label, a) in enumerate(zip(labels, alphas.values(), strict=True)):
+            y = top + row * (k + 1)
+            a = min(1.0, max(0.0, float(a)))
+            draw.text((pad + 2, y), label, fill=(230, 230, 230), font=font)
+            bx = pad + 2 + label_w
+            draw.rectangle((bx, y + 1, bx + bar_w, y + size), outline=(200, 200, 200))
+            if a > 0.0:
+                colour = (int(80 + 175 * a), int(200 * (1.0 - a) + 40), 60)
+                draw.rectangle((bx, y + 1, bx + round(bar_w * a), y + size), fill=colour)
+            draw.text((bx + bar_w + pad, y), f"{a:.2f}", fill=(230, 230, 230), font=font)
+    return np.asarray(img, dtype=np.uint8)
+
+
+# --- video writers -----------------------------------------------------------------------
+
+
+class _GifWriter:
+    """Frames as 8-bit palette images, written by Pillow on close."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        self.path = path
+        self.duration_ms = max(20, round(1000.0 / fps))
+        self.frames: list[Any] = []
+
+    def append(self, frame: Image) -> None:
+        from PIL import Image as PILImage
+
+        self.frames.append(
+            PILImage.fromarray(frame).quantize(colors=256, method=PILImage.Quantize.MEDIANCUT)
+        )
+
+    def close(self) -> None:
+        if not self.frames:
+            return
+        first, *rest = self.frames
+        first.save(
+            self.path,
+            save_all=True,
+            append_images=rest,
+            duration=self.duration_ms,
+            loop=0,
+            disposal=1,
+        )
+
+
+class _Mp4Writer:
+    """H.264 through imageio's ffmpeg plugin (the binary of the imageio-ffmpeg wheel)."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        try:
+            import imageio.v2 as iio
+            import imageio_ffmpeg  # noqa: F401  (the bundled ffmpeg binary)
+        except ImportError as exc:
+            raise RenderError(
+                f"writing MP4 needs imageio and imageio-ffmpeg ({exc}); "
+                "pip install imageio imageio-ffmpeg, or write a .gif"
+            ) from exc
+        self._writer = iio.get_writer(
+            str(path),
+            format="FFMPEG",
+            fps=fps,
+            codec="libx264",
+            quality=7,
+            macro_block_size=2,
+            ffmpeg_log_level="error",
+        )
+
+    def append(self, frame: Image) -> None:
+        self._writer.append_data(frame)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+def _writer(path: Path, fps: float) -> _GifWriter | _Mp4Writer:
+    suffix = path.suffix.lower()
+    if suffix == ".gif":
+        return _GifWriter(path, fps)
+    if suffix == ".mp4":
+        return _Mp4Writer(path, fps)
+    raise RenderError(f"{str(path)!r}: unknown video format; use one of {', '.join(FORMATS)}")
+
+
+# --- the render loop ---------------------------------------------------------------------
+
+
+def render_video(
+    scenario: str,
+    method: str,
+    out: str | Path | None = None,
+    *,
+    duration: float | None = None,
+    fps: float = 20.0,
+    width: int = 640,
+    height: int = 480,
+    seed: int = 0,
+    method_params: Mapping[str, Any] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (scenario, method, seed) closed loop and write its video.
+
+    Args:
+        scenario: scenario name (``python -m bench list scenarios``).
+        method: method name or ``file.py:Class`` / ``module:Class`` spec.
+        out: ``.mp4`` or ``.gif`` path (default ``out/<scenario>__<method>.mp4``).
+        duration: simulated time [s] (None: the scenario's).
+        fps: frames per simulated second [1/s], > 0 and at most the arm control rate.
+        width: frame width [px] (even for MP4), >= 64.
+        height: frame height [px] (even for MP4), >= 48.
+        seed: run seed.
+        method_params: keyword parameters of the method.
+        progress: show a progress bar on stderr.
+
+    Returns:
+        ``out``, ``frames``, ``fps``, ``width``, ``height``, ``status`` (of the run),
+        ``reason``, ``wall_s`` [s], ``render_s`` [s] (time in rendering and encoding) and
+        ``frames_per_wall_s`` [1/s].
+
+    Raises:
+        RenderError: unknown names, bad sizes or format, no OpenGL backend, no MP4 writer.
+    """
+    from bench.registry import UnknownMethodError, load_method
+    from bench.runner import RunSpec, run
+    from scenarios.catalog import ScenarioError, build_configs, get_scenario
+
+    backend = select_gl_backend()
+    try:
+        sc = get_scenario(scenario)
+        wcfg = build_configs(sc, seed)[0]
+        load_method(method)(**dict(method_params or {}))
+    except (ScenarioError, UnknownMethodError) as exc:
+        raise RenderError(str(exc)) from exc
+    except (TypeError, ValueError) as exc:
+        raise RenderError(f"method {method!r}: bad parameters: {exc}") from exc
+    if not (fps > 0.0 and fps <= wcfg.arm_rate + 1e-9):
+        raise RenderError(f"fps={fps!r} must be in (0, {wcfg.arm_rate:g}] (the arm control rate)")
+    if width < 64 or height < 48:
+        raise RenderError(f"frame size {width}x{height} px is too small (at least 64x48)")
+    dur = float(sc.duration if duration is None else duration)
+    if not dur > 0.0:
+        raise RenderError(f"duration={dur!r} must be > 0 s")
+    path = Path(out) if out is not None else Path("out") / f"{scenario}__{_slug(method)}.mp4"
+    if path.suffix.lower() == ".mp4" and (width % 2 or height % 2):
+        raise RenderError(f"MP4 frames need an even width and height, got {width}x{height} px")
+    writer = _writer(path, fps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    inset_w, inset_h = 2 * (width // 6), 2 * (height // 6)
+    n_frames = int(dur * fps + 1e-9)
+    state = {"next": 1, "frames": 0, "render_s": 0.0}
+    names: dict[str, None] = {}  # bar labels in first-seen order (stable across frames)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_frames, unit="frame", file=sys.stderr, dynamic_ncols=True)
+
+    def on_tick(world: World, cmd: Command, t: float) -> None:
+        if state["next"] > n_frames or t < state["next"] / fps - 1e-9:
+            return
+        t0 = time.perf_counter()
+        try:
+            main = world.render(OVERVIEW_CAMERA, width, height)
+            inset = world.render(VEHICLE_CAMERA, inset_w, inset_h)
+        except Exception as exc:
+            if state["frames"] == 0:
+                raise gl_error(backend, exc) from exc
+            raise
+        alphas = activations(cmd.diagnostics)
+        names.update(dict.fromkeys(alphas))
+        ordered = {n: alphas.get(n, 0.0) for n in names}
+        title = f"{scenario} | {method} | t = {t:6.2f} s"
+        writer.append(compose_frame(main, inset, ordered, title))
+        state["frames"] += 1
+        state["next"] += 1
+        state["render_s"] += time.perf_counter() - t0
+        if bar is not None:
+            bar.update(1)
+
+    spec = RunSpec(
+        suite="render",
+        scenario=scenario,
+        method=method,
+        seed=seed,
+        method_params=dict(method_params or {}),
+        duration=dur,
+        fidelity_every=0,
+    )
+    t_wall = time.perf_counter()
+    try:
+        result = run(spec, on_tick=on_tick)
+    finally:
+        if bar is not None:
+            bar.close()
+        t_enc = time.perf_counter()
+        writer.close()
+        state["render_s"] += time.perf_counter() - t_enc
+    wall = time.perf_counter() - t_wall
+    if state["frames"] == 0:
+        raise RenderError(
+            f"no frame was rendered (run status {result.row['status']}: "
+            f"{result.row.get('reason', '')})"
+        )
+    return {
+        "out": str(path),
+        "frames": int(state["frames"]),
+        "fps": float(fps),
+        "width": int(width),
+        "height": int(height),
+        "status": result.row["status"],
+        "reason": result.row.get("reason", ""),
+        "wall_s": wall,
+        "render_s": float(state["render_s"]),
+        "frames_per_wall_s": state["frames"] / max(wall, 1e-9),
+        "gl_backend": backend,
+    }
+
+
+def _slug(text: str) -> str:
+    keep = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in text)
+    return keep.strip("_") or "method"
