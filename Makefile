@@ -19,10 +19,12 @@ help:
 	@echo "make lint   - ruff and mypy"
 	@echo "make clean  - remove generated outputs and caches (keeps .venv)"
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml examples/plugin/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,dask]'
+	$(PY) -m pip install --quiet -e '.[dev,dask,video]'
+	# the example plugin, installed from outside like a user's package (tested by make test)
+	$(PY) -m pip install --quiet -e examples/plugin
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -47,8 +47,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
     else:
         from scenarios.catalog import SUITES
 
-        for n, s in SUITES.items():
-            print(f"{n:<11} seeds={s.seeds:<3} {s.description}: {', '.join(s.scenarios)}")
+        for n, su in SUITES.items():
+            print(f"{n:<11} seeds={su.seeds:<3} {su.description}: {', '.join(su.scenarios)}")
     return 0
 
 
@@ -63,7 +63,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
-        executor = DaskExecutor(args.address)
+        executor: DaskExecutor | LocalExecutor = DaskExecutor(args.address)
     else:
         executor = LocalExecutor(args.workers)
     if args.config or args.set:
@@ -156,7 +156,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_perf(args: argparse.Namespace) -> int:
     from bench import perf
 
-    return int(perf.main(args.rest) or 0)
+    perf.main(args.rest)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -210,7 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="figures 6-8 for the paper's methods only (paper) or every (scenario, method)",
     )
     prep.set_defaults(func=_cmd_report)
-    pp = sub.add_parser("perf", help="solve-time benchmark of every method")
+    pp = sub.add_parser(
+        "perf", help="speed figures: method solve times, stack build, world, harness"
+    )
     pp.add_argument("rest", nargs=argparse.REMAINDER)
     pp.set_defaults(func=_cmd_perf)
     return p
@@ -218,5 +221,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     single_thread_env()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["perf"]:  # its options belong to bench.perf's own parser
+        from bench import perf
+
+        perf.main(argv[1:])
+        return 0
     args = build_parser().parse_args(argv)
     return int(args.func(args))

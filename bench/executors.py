@@ -107,6 +107,7 @@ def run_isolated(spec: RunSpec, core: int | None = None) -> Outcome:
             except EOFError:
                 out = None
         if out is None:
+            proc.join(1.0)  # a worker that died closes its pipe before it is reaped
             if proc.is_alive():
                 proc.kill()
                 proc.join(5)

@@ -94,15 +94,23 @@ def continuity_exponent(dts: np.ndarray, jumps: np.ndarray) -> float:
 class Violation:
     """Constraint violation of one inequality objective.
 
+    A scenario may start with an objective past its bound (the camera too far from the
+    object, a stretched arm): no method can be blamed for the start, so the excursion is
+    measured from the first time the objective satisfies its bound; when it never does, the
+    excursion is the largest over the whole run (and ``time_past`` is the whole run).
+
     Attributes:
-        max_excursion: largest excursion past the hard bound [objective's unit], >= 0.
-        time_past: time spent past the hard bound [s].
+        max_excursion: largest excursion past the hard bound after the objective first
+            satisfied it (or over the run when it never does) [objective's unit], >= 0.
+        time_past: total time spent past the hard bound, start included [s].
         normalized: ``max_excursion / band`` [dimensionless].
+        initial: excursion at the start of the run [objective's unit], >= 0.
     """
 
     max_excursion: float
     time_past: float
     normalized: float
+    initial: float = 0.0
 
 
 def violation(trace: pd.DataFrame, name: str, kind: str) -> Violation:
@@ -113,11 +121,16 @@ def violation(trace: pd.DataFrame, name: str, kind: str) -> Violation:
     exc = bound - val if kind == "lower" else val - bound
     exc = np.maximum(exc, 0.0)
     dt = _dt(trace)
-    m = float(exc.max()) if len(exc) else 0.0
+    if not len(exc):
+        return Violation(0.0, 0.0, 0.0, 0.0)
+    inside = np.flatnonzero(exc <= 0.0)
+    after = exc[inside[0] :] if len(inside) else exc
+    m = float(after.max())
     return Violation(
         max_excursion=m,
         time_past=float(np.count_nonzero(exc > 0.0) * dt),
         normalized=m / band if band > 0 else float("nan"),
+        initial=float(exc[0]),
     )
 
 
@@ -265,6 +278,7 @@ def compute_metrics(
         row[f"viol/{name}"] = v.max_excursion
         row[f"viol_time/{name}"] = v.time_past
         row[f"viol_norm/{name}"] = v.normalized
+        row[f"viol_initial/{name}"] = v.initial
         worst_norm = max(worst_norm, v.normalized)
     row["viol_norm_max"] = worst_norm
     row["joint_stop_penetration"] = joint_stop_penetration(trace, joint_lower, joint_upper)
@@ -295,8 +309,14 @@ METRIC_DEFINITIONS: tuple[tuple[str, str, str], ...] = (
         "slope of log(max jump of qdot) vs log(control period) over the continuity suite "
         "(about 1 continuous, about 0 discontinuous)",
     ),
-    ("viol/<objective>", "objective unit", "largest excursion past the hard bound"),
-    ("viol_time/<objective>", "s", "time spent past the hard bound"),
+    (
+        "viol/<objective>",
+        "objective unit",
+        "largest excursion past the hard bound after the objective first satisfies it (over "
+        "the whole run when it never does)",
+    ),
+    ("viol_initial/<objective>", "objective unit", "excursion past the bound at the start"),
+    ("viol_time/<objective>", "s", "total time spent past the hard bound"),
     ("viol_norm/<objective>", "1", "largest excursion divided by the activation band"),
     ("viol_norm_max", "1", "largest normalized excursion over all inequalities"),
     ("joint_stop_penetration", "rad", "largest penetration of the physical joint stops"),

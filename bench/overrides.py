@@ -87,7 +87,7 @@ def apply_overrides(obj: T, overrides: Mapping[str, Any], where: str = "") -> T:
         base = changes.get(head, getattr(obj, head))
         changes[head] = apply_overrides(base, sub_over, sub)
     try:
-        return dataclasses.replace(obj, **changes)  # type: ignore[type-var]
+        return dataclasses.replace(obj, **changes)
     except (TypeError, ValueError) as exc:
         raise OverrideError(f"{where or 'settings'}: {exc}") from exc
 

@@ -171,6 +171,61 @@ def scenario_table(g: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _names(ms: list[str]) -> str:
+    return ", ".join(f"`{m}`" for m in ms) if ms else "none"
+
+
+def reading(g: pd.DataFrame) -> str:
+    """A short reading of one scenario's runs, generated from the numbers (no judgement
+    beyond what they show)."""
+    ok = g[g["status"] == "ok"]
+    lines = []
+    fails = sorted(set(g.loc[g["status"] != "ok", "method"]))
+    if fails:
+        lines.append(f"Runs that did not finish: {_names(fails)} (reasons in the table).")
+    if "success" in g:
+        by = g.groupby("method")["success"].mean()
+        reached = [m for m, v in by.items() if v >= 1.0]
+        never = [m for m, v in by.items() if v <= 0.0 and m not in fails]
+        lines.append(
+            f"Reached the grasp pose in every seed: {_names(reached)}; never: {_names(never)}."
+        )
+    if "viol_norm_max" in ok and not ok.empty:
+        worst = ok.groupby("method")["viol_norm_max"].max().sort_values()
+        clean = [m for m, v in worst.items() if v <= 1e-9]
+        lines.append(
+            f"Kept every inequality within its hard bound: {_names(clean)}. Largest "
+            f"excursion: `{worst.index[-1]}` at {_fmt(worst.iloc[-1])} bands"
+            + (
+                f" (on {_worst_objective(ok, str(worst.index[-1]))})."
+                if worst.iloc[-1] > 0
+                else "."
+            )
+        )
+    if "max_jump_qdot" in ok and not ok.empty:
+        j = ok.groupby("method")["max_jump_qdot"].max().sort_values()
+        lines.append(
+            f"Smoothest joint-rate command: `{j.index[0]}` (max step {_fmt(j.iloc[0])} "
+            f"rad/s); roughest: `{j.index[-1]}` ({_fmt(j.iloc[-1])} rad/s)."
+        )
+    if "solve_median_us" in ok and not ok.empty:
+        t = ok.groupby("method")["solve_median_us"].median().sort_values()
+        lines.append(
+            f"Fastest solve: `{t.index[0]}` ({_fmt(t.iloc[0])} us median), slowest: "
+            f"`{t.index[-1]}` ({_fmt(t.iloc[-1])} us, {t.iloc[-1] / t.iloc[0]:.0f}x)."
+        )
+    return "Reading: " + " ".join(lines) + "\n"
+
+
+def _worst_objective(ok: pd.DataFrame, method: str) -> str:
+    g = ok[ok["method"] == method]
+    cols = [c for c in g.columns if c.startswith("viol_norm/")]
+    if not cols:
+        return "?"
+    worst = g[cols].max().astype(float)
+    return str(worst.idxmax())[len("viol_norm/") :]
+
+
 def continuity_points(table: pd.DataFrame) -> pd.DataFrame:
     """(method, dt, max_jump_qdot) of the continuity suite's successful runs."""
     if table.empty or "control_rate" not in table:
@@ -344,6 +399,13 @@ def write_report(root: str | Path, figures: str = "paper") -> Path:
             "sweep: about 1 for a law continuous in time, about 0 for one that jumps.\n"
         )
         parts.append(md_table(ct))
+        good = [m for m, e in zip(ct["method"], ct["continuity exponent"], strict=True) if e >= 0.8]
+        bad = [m for m, e in zip(ct["method"], ct["continuity exponent"], strict=True) if e < 0.8]
+        parts.append(
+            f"Reading: exponent at least 0.8 (jumps shrink with the control period, a "
+            f"continuous law): {_names(good)}; below 0.8 (jumps that do not shrink): "
+            f"{_names(bad)}.\n"
+        )
         if "continuity" in figs:
             parts.append(f"\n![continuity]({figs['continuity']})\n")
     parts.append("## Results by scenario\n")
@@ -356,6 +418,7 @@ def write_report(root: str | Path, figures: str = "paper") -> Path:
         except Exception:
             pass
         parts.append(md_table(scenario_table(g)))
+        parts.append(reading(g))
         for p in figs["compare"].get(scen, []):
             parts.append(f"\n![{Path(p).stem}]({p})\n")
     parts.append("## Constraint violation against continuity\n")

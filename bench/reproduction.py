@@ -76,30 +76,41 @@ def _claims_for(tr: pd.DataFrame, method: str, table: pd.DataFrame) -> list[tupl
             f"most active: {worst_name} (max alpha {worst_alpha:.3f}); largest excursion past "
             f"a joint-limit bound {max(passed, 0.0):.2e} rad"
         )
-        rows.append(("a joint nears its limit, its activation rises, never passes",
-                     _verdict(ok), fig))
+        rows.append(
+            ("a joint nears its limit, its activation rises, never passes", _verdict(ok), fig)
+        )
     # 3. elbow
     a = tr.get("diag/alpha/elbow_angle")
     if a is not None:
         amax = float(np.nanmax(a))
-        rows.append(("elbow activation stays below 1", _verdict(amax < 1.0),
-                     f"max alpha_psi = {amax:.3f}"))
+        rows.append(
+            ("elbow activation stays below 1", _verdict(amax < 1.0), f"max alpha_psi = {amax:.3f}")
+        )
     # 4. continuity
-    c = table[table["scenario"].str.startswith("continuity_") & (table["method"] == method)
-              & (table["status"] == "ok")]
+    c = table[
+        table["scenario"].str.startswith("continuity_")
+        & (table["method"] == method)
+        & (table["status"] == "ok")
+    ]
     jumps = tr[[k for k in tr.columns if k.startswith("qdot_cmd/")]].diff().abs().max(axis=1)
     vt = tr["vehicle_tick"].to_numpy(dtype=bool)
     jq = jumps.to_numpy(dtype=float)
     at_vt = float(np.nanmax(jq[vt])) if vt.any() else float("nan")
     off_vt = float(np.nanmax(jq[~vt])) if (~vt).any() else float("nan")
-    step_note = (f"largest qdot step {np.nanmax(jq):.2e} rad/s; at vehicle/vision updates "
-                 f"{at_vt:.2e}, elsewhere {off_vt:.2e}")
+    step_note = (
+        f"largest qdot step {np.nanmax(jq):.2e} rad/s; at vehicle/vision updates "
+        f"{at_vt:.2e}, elsewhere {off_vt:.2e}"
+    )
     if len(c) >= 2:
         g = c.groupby("control_rate")["max_jump_qdot"].max()
         expo = continuity_exponent(1.0 / g.index.to_numpy(dtype=float), g.to_numpy(dtype=float))
-        rows.append((f"qdot continuous: continuity exponent >= {CONTINUITY_THRESHOLD}",
-                     _verdict(bool(expo >= CONTINUITY_THRESHOLD)),
-                     f"exponent {expo:.2f} over {len(g)} rates; {step_note}"))
+        rows.append(
+            (
+                f"qdot continuous: continuity exponent >= {CONTINUITY_THRESHOLD}",
+                _verdict(bool(expo >= CONTINUITY_THRESHOLD)),
+                f"exponent {expo:.2f} over {len(g)} rates; {step_note}",
+            )
+        )
     else:
         rows.append(("qdot continuous (continuity suite not in this folder)", "n/a", step_note))
     # 5. reach
@@ -107,9 +118,11 @@ def _claims_for(tr: pd.DataFrame, method: str, table: pd.DataFrame) -> list[tupl
     if not r.empty:
         rr = r.sort_values("seed").iloc[0]
         ok = bool(rr.get("success", False))
-        fig = (f"final error {float(rr.get('final_pos_err', math.nan)):.4f} m / "
-               f"{float(rr.get('final_rot_err', math.nan)):.4f} rad; time to reach "
-               f"{float(rr.get('time_to_reach', math.nan)):.1f} s")
+        fig = (
+            f"final error {float(rr.get('final_pos_err', math.nan)):.4f} m / "
+            f"{float(rr.get('final_rot_err', math.nan)):.4f} rad; time to reach "
+            f"{float(rr.get('time_to_reach', math.nan)):.1f} s"
+        )
         rows.append(("end-effector reaches the grasp pose within 60 s", _verdict(ok), fig))
     return rows
 

@@ -239,7 +239,7 @@ def cpu_model() -> str:
 
 def machine_info() -> dict[str, Any]:
     """Machine, CPU, package versions, commit with dirty flag."""
-    versions = {}
+    versions: dict[str, str | None] = {}
     for p in PACKAGES:
         try:
             versions[p] = importlib.metadata.version(p)

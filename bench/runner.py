@@ -199,7 +199,7 @@ def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
             oracle, residuals = lexicographic_optimum, level_residuals
         except Exception:  # daqp missing: fidelity not sampled, stated in the report
             oracle = None
-    t_world = t_build = t_solve = 0.0
+    t_world = t_build = t_solve = t_fid = 0.0
     vehicle_ticks_seen = 0
     prev_cmd: Command | None = None
     for k in range(n_ticks):
@@ -250,9 +250,10 @@ def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
         for j, name in enumerate(JOINTS):
             row[f"q/{name}"] = float(truth.q[j])
             row[f"qdot_cmd/{name}"] = float(cmd.qdot[j])
+        v_meas = np.asarray(stack.v_measured)
         for j, name in enumerate(dof_names):
             row[f"v_cmd/{name}"] = float(v_held[j])
-            row[f"v_meas/{name}"] = float(stack.v_measured[j])
+            row[f"v_meas/{name}"] = float(v_meas[j])
             row[f"v_true/{name}"] = float(truth.v[dofs[j]])
         row["pos/x"], row["pos/y"], row["pos/z"] = (float(c) for c in truth.vehicle_position)
         row["att/roll"], row["att/pitch"], row["att/yaw"] = _rpy(truth.vehicle_quat)
@@ -272,6 +273,7 @@ def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
         if oracle is not None and residuals is not None and vt:
             vehicle_ticks_seen += 1
             if (vehicle_ticks_seen - 1) % spec.fidelity_every == 0:
+                tf = time.perf_counter()
                 try:
                     _, best = oracle(stack)
                     mine = residuals(stack, cmd.y)
@@ -279,6 +281,7 @@ def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
                         row[f"fid/{lv.name}"] = max(0.0, float(m) - float(b))
                 except Exception:
                     pass
+                t_fid += time.perf_counter() - tf
         rec.add(row)
         prev_cmd = cmd
         tw = time.perf_counter()
@@ -310,7 +313,8 @@ def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
         "world_s": t_world,
         "build_s": t_build,
         "solve_s": t_solve,
-        "harness_s": max(0.0, wall - t_world - t_build - t_solve),
+        "fidelity_s": t_fid,
+        "harness_s": max(0.0, wall - t_world - t_build - t_solve - t_fid),
     }
     row["harness_overhead"] = row["harness_s"] / max(1e-12, t_world + t_build + t_solve)
     if len(trace) > 1:

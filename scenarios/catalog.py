@@ -250,11 +250,16 @@ register_scenario(
 register_scenario(
     Scenario(
         name="joint_limits",
-        description="Stress: joint 4 starts inside its activation band and the goal pushes it "
-        "toward its upper stop",
+        description="Stress: joint 7 (wrist roll) starts inside its activation band (2.6 rad; "
+        "band from 2.55 to the bound 2.75) and the grasp attitude (object yaw 3.0 rad) pushes "
+        "it outward",
         tags=("stress", "standard"),
         duration=30.0,
-        world={**IDEAL_SENSING, "q_start": (0.0, 1.2, 0.0, -0.12, 0.0, 0.5, 0.0)},
+        world={
+            **IDEAL_SENSING,
+            "q_start": (0.0, 1.1, 0.0, -1.7, 0.0, 0.6, 2.6),
+            "object_yaw": 3.0,
+        },
     )
 )
 register_scenario(

@@ -53,8 +53,18 @@ def test_violation_of_a_lower_bound():
     assert v.max_excursion == pytest.approx(0.02)
     assert v.time_past == pytest.approx(0.3)  # three samples below 0.05
     assert v.normalized == pytest.approx(0.02 / 0.03)
-    up = metrics.violation(tr, "mu", "upper")  # as an upper bound at 0.05
+    assert v.initial == 0.0
+    up = metrics.violation(tr, "mu", "upper")  # as an upper bound at 0.05: starts violated
+    assert up.initial == pytest.approx(0.05)
+    # measured from the first time it is within the bound (t = 0.3 s): 0.09 - 0.05 later
     assert up.max_excursion == pytest.approx(0.05)
+    tr["obj/mu"] = [0.2, 0.1, 0.04, 0.04, 0.06, 0.04, 0.04, 0.04, 0.04, 0.04, 0.04]
+    late = metrics.violation(tr, "mu", "upper")
+    assert late.initial == pytest.approx(0.15)
+    assert late.max_excursion == pytest.approx(0.01)  # the start is not blamed
+    tr["obj/mu"] = 0.2
+    never = metrics.violation(tr, "mu", "upper")
+    assert never.max_excursion == pytest.approx(0.15) and never.time_past == pytest.approx(1.1)
 
 
 def test_joint_stop_penetration():
