@@ -54,7 +54,7 @@ def test_example_files_load_into_the_expected_sweep_config():
     assert strong.methods == ("simetti", "simetti_dp") and strong.seeds == 3
     assert strong.world["current.mean_speed"] == 0.3
     assert strong.objectives["gain_manipulability"] == 1.0
-    assert strong.method_params == {"simetti": {"singular_threshold": 0.05}}
+    assert strong.method_params == {"simetti": {"singular_threshold": 0.3}}
     reordered = load_config(EXAMPLES / "reordered_priorities.toml")
     assert reordered.priorities == {"centralized": REORDERED}
     assert reordered.methods == ("simetti", "classical")
