@@ -148,15 +148,21 @@ def calibration_probe(repeats: int = 2000) -> float:
 
 
 def time_methods(
-    stack: Stack, names: Sequence[str], repeats: int = 2000, warmup: int = 20
+    stack: Stack, names: Sequence[str], repeats: int = 2000, warmup: int = 20, block: int = 20
 ) -> list[dict[str, Any]]:
-    """Time ``solve`` of each method on ``stack``, interleaved.
+    """Time ``solve`` of each method on ``stack``, interleaved in blocks.
+
+    Methods take turns in blocks of ``block`` consecutive calls, so a drift of the host's
+    speed hits all of them alike while each call runs with the method's own data in cache
+    (as in a run, where one method solves every tick); ``block=1`` is strict round-robin,
+    which charges each method for the cache misses its neighbours cause.
 
     Args:
         stack: the Stack every method solves.
         names: method names or specs.
         repeats: timed calls per method.
         warmup: untimed calls per method after ``setup``.
+        block: consecutive calls of one method per turn.
 
     Returns:
         One record per method: name, median_us, p99_us, min_us, ok (of the last solve),
@@ -174,11 +180,14 @@ def time_methods(
     times = {name: np.empty(repeats) for name in methods}
     ok = dict.fromkeys(methods, True)
     clock = time.perf_counter_ns
-    for k in range(repeats):
+    block = max(1, min(int(block), repeats))
+    for k0 in range(0, repeats, block):
         for name, m in methods.items():
-            t0 = clock()
-            cmd = m.solve(stack)
-            times[name][k] = clock() - t0
+            tt = times[name]
+            for k in range(k0, min(k0 + block, repeats)):
+                t0 = clock()
+                cmd = m.solve(stack)
+                tt[k] = clock() - t0
             ok[name] = cmd.ok
     probe = 0.5 * (probe_before + calibration_probe())
     med = {n: float(np.median(t) / 1e3) for n, t in times.items()}
@@ -220,6 +229,12 @@ def main(argv: Sequence[str] | None = None, stack: Stack | None = None) -> dict[
     ap.add_argument("--methods", default="", help="comma-separated names (default: all)")
     ap.add_argument("--repeats", type=int, default=2000)
     ap.add_argument(
+        "--block",
+        type=int,
+        default=20,
+        help="consecutive calls of one method per turn (1 = strict round-robin)",
+    )
+    ap.add_argument(
         "--sections",
         default=",".join(SECTIONS),
         help=f"comma-separated subset of {', '.join(SECTIONS)}",
@@ -244,7 +259,7 @@ def main(argv: Sequence[str] | None = None, stack: Stack | None = None) -> dict[
             if stack is not None
             else (paper_stack() if args.stack == "paper" else default_stack())
         )
-        rows = time_methods(st, names, args.repeats)
+        rows = time_methods(st, names, args.repeats, block=args.block)
         for r in rows:
             r["target_us"] = TARGETS_US.get(r["name"])
         out["methods"] = rows
