@@ -22,6 +22,7 @@ Every function documents its unit. None of them reads anything but its arguments
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -72,6 +73,21 @@ def jerk_rms(trace: pd.DataFrame, prefix: str = "qdot_cmd/") -> float:
     x = trace[cols].to_numpy(dtype=float)
     d2 = np.diff(x, n=2, axis=0) / dt**2
     return float(np.sqrt(np.mean(d2**2)))
+
+
+def jump_split(trace: pd.DataFrame) -> dict[str, float]:
+    """Largest qdot step [rad/s] at vehicle ticks (where the 10 Hz navigation and vehicle
+    command update) and at the other ticks: separates the multi-rate steps the paper
+    explains (section 6) from the method's own jumps."""
+    cols = _cols(trace, "qdot_cmd/")
+    if not cols or len(trace) < 2 or "vehicle_tick" not in trace:
+        return {}
+    d = np.abs(np.diff(trace[cols].to_numpy(dtype=float), axis=0)).max(axis=1)
+    vt = trace["vehicle_tick"].to_numpy(dtype=bool)[1:]
+    return {
+        "max_jump_qdot_vehicle_ticks": float(d[vt].max()) if vt.any() else 0.0,
+        "max_jump_qdot_other_ticks": float(d[~vt].max()) if (~vt).any() else 0.0,
+    }
 
 
 def continuity_exponent(dts: np.ndarray, jumps: np.ndarray) -> float:
@@ -290,6 +306,19 @@ def compute_metrics(
         time_to_reach=r.time_to_reach,
         success=r.success,
     )
+    for name in kinds:
+        col = f"obj/{name}"
+        if col in trace and len(trace):
+            x = trace[col].to_numpy(dtype=float)
+            row[f"min/{name}"] = float(np.nanmin(x))
+            row[f"max/{name}"] = float(np.nanmax(x))
+    for c in _cols(trace, "diag/alpha/"):
+        x = trace[c].to_numpy(dtype=float)
+        if np.isfinite(x).any():
+            row[f"alpha_max/{c[len('diag/alpha/'):]}"] = float(np.nanmax(x))
+    row.update(jump_split(trace))
+    half = trace[trace["time"] >= trace["time"].iloc[-1] / 2] if len(trace) else trace
+    row["ee_pos_err_mean_2nd_half"] = float(half["ee_pos_err"].mean()) if len(half) else math.nan
     length, rot = vehicle_path(trace)
     row["vehicle_path"] = length
     row["vehicle_rotation"] = rot

@@ -291,6 +291,17 @@ def make_figures(root: Path, table: pd.DataFrame, figures: str = "paper") -> dic
         if tr is None or tr.empty:
             continue
         by_scen.setdefault(r["scenario"], {})[r["method"]] = tr
+    # scenarios whose traces are not in the folder (the committed reference results keep
+    # only tables and figures): embed the figures drawn when the traces were there
+    for scen in sorted(set(table["scenario"]) - set(by_scen)):
+        if str(scen).startswith("continuity_"):
+            continue
+        for m in sorted(set(table.loc[table["scenario"] == scen, "method"])):
+            ps = [figdir / _fig_name(scen, m, w) for w in ("fig6", "fig7", "fig8")]
+            if all(p.exists() for p in ps):
+                out["paper"][(scen, m)] = [str(p.relative_to(root)) for p in ps]
+        kept = [figdir / f"{w}__{scen}.png" for w in ("cpu", "ee_error", "central_vs_dp")]
+        out["compare"][scen] = [str(p.relative_to(root)) for p in kept if p.exists()]
     for scen, traces in by_scen.items():
         if str(scen).startswith("continuity_"):
             continue  # the rate sweep has its own figure

@@ -1,6 +1,7 @@
 """Reproduction of the paper's claims (section 6 and section 4.3), checked on saved runs.
 
-Each claim is evaluated from the traces and table of a results folder; the report states
+Each claim is evaluated from the results table of a folder (per-run rows carry the extrema
+and activation maxima it needs, so traces are not required); the report states
 whether it holds with the measured figure beside it, failures included. Nothing here runs
 a simulation.
 
@@ -24,67 +25,76 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from bench.metrics import continuity_exponent
-from bench.results import ResultsDir
 
 CONTINUITY_THRESHOLD = 0.8
 PAPER_METHODS = ("simetti", "simetti_dp")
 
 
-def _trace(root: Path, table: pd.DataFrame, scenario: str, method: str) -> pd.DataFrame | None:
+def _row(table: pd.DataFrame, scenario: str, method: str) -> pd.Series | None:
     g = table[(table["scenario"] == scenario) & (table["method"] == method)]
+    g = g[g["status"] == "ok"] if "status" in g else g
     if g.empty:
         return None
-    r = g.sort_values("seed").iloc[0]
-    if "run_id" not in r or pd.isna(r["run_id"]):
-        return None
-    return ResultsDir(root).load_trace(str(r["run_id"]))
+    return g.sort_values("seed").iloc[0]
+
+
+def _get(r: pd.Series, key: str) -> float:
+    v = r.get(key, math.nan)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def _verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("holds" if ok else "**fails**")
 
 
-def _claims_for(tr: pd.DataFrame, method: str, table: pd.DataFrame) -> list[tuple[str, str, str]]:
+def _claims_for(r: pd.Series, method: str, table: pd.DataFrame) -> list[tuple[str, str, str]]:
     rows: list[tuple[str, str, str]] = []
     # 1. manipulability
-    if "obj/manipulability" in tr:
-        mu = tr["obj/manipulability"].to_numpy(dtype=float)
-        bound = float(tr["bound/manipulability"].iloc[0])
-        a = tr.get("diag/alpha/manipulability")
-        amax = float(np.nanmax(a)) if a is not None else float("nan")
-        ok = bool(mu.min() >= bound) and (a is None or (0.0 < amax < 1.0))
-        fig = f"min mu = {mu.min():.4f} (bound {bound:g}); max alpha_mu = {amax:.3f}"
-        rows.append(("manipulability >= 0.05 with 0 < alpha_mu < 1", _verdict(ok), fig))
-    # 2. joint limits
-    jl = [c[4:] for c in tr.columns if c.startswith("obj/joint_limit_")]
-    if jl:
-        worst_alpha, worst_name, passed = 0.0, "-", 0.0
-        for name in jl:
-            a = tr.get(f"diag/alpha/{name}")
-            if a is not None and float(np.nanmax(a)) > worst_alpha:
-                worst_alpha, worst_name = float(np.nanmax(a)), name
-            v = tr[f"obj/{name}"].to_numpy(dtype=float)
-            b = float(tr[f"bound/{name}"].iloc[0])
-            exc = (b - v) if name.endswith("lower") else (v - b)
-            passed = max(passed, float(np.max(exc)))
-        ok = worst_alpha > 0.0 and passed <= 0.0
-        fig = (
-            f"most active: {worst_name} (max alpha {worst_alpha:.3f}); largest excursion past "
-            f"a joint-limit bound {max(passed, 0.0):.2e} rad"
-        )
+    mu_min = _get(r, "min/manipulability")
+    if math.isfinite(mu_min):
+        amax = _get(r, "alpha_max/manipulability")
+        ok = mu_min >= 0.05 and (not math.isfinite(amax) or 0.0 < amax < 1.0)
         rows.append(
-            ("a joint nears its limit, its activation rises, never passes", _verdict(ok), fig)
+            (
+                "manipulability >= 0.05 with 0 < alpha_mu < 1",
+                _verdict(ok),
+                f"min mu = {mu_min:.4f}; max alpha_mu = {amax:.3f}",
+            )
+        )
+    # 2. joint limits
+    jl = sorted({str(k)[len("viol/") :] for k in r.index if str(k).startswith("viol/joint_limit_")})
+    if jl:
+        alphas = {n: _get(r, f"alpha_max/{n}") for n in jl}
+        alphas = {n: a for n, a in alphas.items() if math.isfinite(a)}
+        worst = max(alphas, key=lambda n: alphas[n]) if alphas else "-"
+        amax = alphas.get(worst, 0.0)
+        passed = max(_get(r, f"viol/{n}") for n in jl)
+        ok = amax > 0.0 and passed <= 0.0
+        rows.append(
+            (
+                "a joint nears its limit, its activation rises, never passes",
+                _verdict(ok),
+                f"most active: {worst} (max alpha {amax:.3f}); largest excursion past a "
+                f"joint-limit bound {max(passed, 0.0):.2e} rad"
+                + (
+                    ""
+                    if amax > 0
+                    else "; no joint enters its activation band in this scenario "
+                    "(the `joint_limits` stress scenario exercises it)"
+                ),
+            )
         )
     # 3. elbow
-    a = tr.get("diag/alpha/elbow_angle")
-    if a is not None:
-        amax = float(np.nanmax(a))
+    a = _get(r, "alpha_max/elbow_angle")
+    if math.isfinite(a):
         rows.append(
-            ("elbow activation stays below 1", _verdict(amax < 1.0), f"max alpha_psi = {amax:.3f}")
+            ("elbow activation stays below 1", _verdict(a < 1.0), f"max alpha_psi = {a:.3f}")
         )
     # 4. continuity
     c = table[
@@ -92,14 +102,11 @@ def _claims_for(tr: pd.DataFrame, method: str, table: pd.DataFrame) -> list[tupl
         & (table["method"] == method)
         & (table["status"] == "ok")
     ]
-    jumps = tr[[k for k in tr.columns if k.startswith("qdot_cmd/")]].diff().abs().max(axis=1)
-    vt = tr["vehicle_tick"].to_numpy(dtype=bool)
-    jq = jumps.to_numpy(dtype=float)
-    at_vt = float(np.nanmax(jq[vt])) if vt.any() else float("nan")
-    off_vt = float(np.nanmax(jq[~vt])) if (~vt).any() else float("nan")
     step_note = (
-        f"largest qdot step {np.nanmax(jq):.2e} rad/s; at vehicle/vision updates "
-        f"{at_vt:.2e}, elsewhere {off_vt:.2e}"
+        f"largest qdot step {_get(r, 'max_jump_qdot'):.2e} rad/s: "
+        f"{_get(r, 'max_jump_qdot_vehicle_ticks'):.2e} at the 10 Hz vehicle/navigation "
+        f"updates, {_get(r, 'max_jump_qdot_other_ticks'):.2e} elsewhere; largest v step "
+        f"{_get(r, 'max_jump_v'):.2e} m/s"
     )
     if len(c) >= 2:
         g = c.groupby("control_rate")["max_jump_qdot"].max()
@@ -114,43 +121,45 @@ def _claims_for(tr: pd.DataFrame, method: str, table: pd.DataFrame) -> list[tupl
     else:
         rows.append(("qdot continuous (continuity suite not in this folder)", "n/a", step_note))
     # 5. reach
-    r = table[(table["scenario"] == "paper_sim") & (table["method"] == method)]
-    if not r.empty:
-        rr = r.sort_values("seed").iloc[0]
-        ok = bool(rr.get("success", False))
-        fig = (
-            f"final error {float(rr.get('final_pos_err', math.nan)):.4f} m / "
-            f"{float(rr.get('final_rot_err', math.nan)):.4f} rad; time to reach "
-            f"{float(rr.get('time_to_reach', math.nan)):.1f} s"
+    ok = bool(r.get("success", False))
+    rows.append(
+        (
+            "end-effector reaches the grasp pose within 60 s",
+            _verdict(ok),
+            f"final error {_get(r, 'final_pos_err'):.4f} m / {_get(r, 'final_rot_err'):.4f} rad; "
+            f"time to reach {_get(r, 'time_to_reach'):.1f} s",
         )
-        rows.append(("end-effector reaches the grasp pose within 60 s", _verdict(ok), fig))
+    )
     return rows
 
 
 def reproduction_section(root: str | Path, table: pd.DataFrame) -> str:
-    """Markdown section: each claim, holds/fails, and the measured figure."""
-    root = Path(root)
-    out = ["## Reproduction of the paper\n"]
+    """Markdown section: each claim, holds/fails, and the measured figure (from the table)."""
+    out = [
+        "## Reproduction of the paper\n",
+        "Each claim of the paper's section 6 (and the section 4.3 claim) checked on the "
+        "runs of this folder; the figures are measured, the verdicts follow from them.\n",
+    ]
     any_rows = False
     for m in PAPER_METHODS:
-        tr = _trace(root, table, "paper_sim", m)
-        if tr is None:
+        r = _row(table, "paper_sim", m)
+        if r is None:
             continue
         any_rows = True
         out.append(f"### Section 6 claims, `{m}` on `paper_sim`\n")
         out.append("| claim | verdict | measured |\n|---|---|---|")
-        for claim, verdict, fig in _claims_for(tr, m, table):
+        for claim, verdict, fig in _claims_for(r, m, table):
             out.append(f"| {claim} | {verdict} | {fig} |")
         out.append("")
-    trs = {m: _trace(root, table, "harbour", m) for m in PAPER_METHODS}
-    if all(t is not None and len(t) for t in trs.values()):
+    rows = {m: _row(table, "harbour", m) for m in PAPER_METHODS}
+    if all(r is not None for r in rows.values()):
         any_rows = True
         out.append("### Section 4.3 claim on `harbour`: DP rejects vehicle disturbances better\n")
-        stats = {}
-        for m, t in trs.items():
-            assert t is not None
-            half = t[t["time"] >= t["time"].iloc[-1] / 2]
-            stats[m] = (float(half["ee_pos_err"].mean()), float(t["ee_pos_err"].iloc[-1]))
+        stats = {
+            m: (_get(r, "ee_pos_err_mean_2nd_half"), _get(r, "final_pos_err"))
+            for m, r in rows.items()
+            if r is not None
+        }
         ok = stats["simetti_dp"][0] < stats["simetti"][0]
         out.append("| method | mean ee error, 2nd half [m] | final ee error [m] |\n|---|---|---|")
         for m, (mean, fin) in stats.items():

@@ -5,7 +5,7 @@ Layout of a results folder::
     DIR/
       sweep.json            the sweep's settings (suites, scenarios, methods, seeds, overrides)
       runs/<run_id>.json    one results row per finished run, with its settings hash
-      traces/<run_id>.parquet
+      traces/<run_id>.parquet (not committed for results/: tens of MB)
       results.csv           the long table, one row per (suite, scenario, method, seed)
       results.parquet
       meta.json             machine, CPU, package versions, commit (+ dirty flag), settings

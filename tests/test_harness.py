@@ -62,6 +62,19 @@ def test_smoke_suite_through_the_command_line_writes_every_output(tmp_path):
     )
     assert res.returncode == 0, res.stderr[-2000:]
     assert (out / "report.md").exists()
+    # without traces (as in the committed results/) the report keeps the figures drawn before
+    import shutil
+
+    shutil.rmtree(out / "traces")
+    res = subprocess.run(
+        [sys.executable, "-m", "bench", "report", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "figures/fig6__smoke_paper__simetti.png" in (out / "report.md").read_text()
 
 
 def _cfg(methods, **kw):
