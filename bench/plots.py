@@ -57,6 +57,15 @@ def fig6_activations(trace: pd.DataFrame, title: str, path: Path) -> Path:
         if _is_joint(name) and np.nanmax(np.abs(y)) <= 0:
             continue
         ax.plot(t, y, label=name, lw=1.2)
+    if alphas and not axes[1].get_lines():
+        axes[1].text(
+            0.5,
+            0.5,
+            "no joint entered its activation band",
+            ha="center",
+            va="center",
+            transform=axes[1].transAxes,
+        )
     axes[0].set_title("(a) camera, manipulability and elbow objectives")
     axes[1].set_title("(b) joint limits (active ones)")
     for ax in axes:
