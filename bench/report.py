@@ -420,7 +420,15 @@ def write_report(root: str | Path, figures: str = "paper") -> Path:
         if "continuity" in figs:
             parts.append(f"\n![continuity]({figs['continuity']})\n")
     parts.append("## Results by scenario\n")
-    for scen, g in table.groupby("scenario", sort=False):
+    try:
+        from scenarios.catalog import SCENARIOS
+
+        order = {name: i for i, name in enumerate(SCENARIOS)}
+    except Exception:
+        order = {}
+    scen_order = sorted(table["scenario"].unique(), key=lambda n: (order.get(n, 10**6), n))
+    for scen in scen_order:
+        g = table[table["scenario"] == scen]
         parts.append(f"### {scen}\n")
         try:
             from scenarios.catalog import get_scenario
