@@ -53,6 +53,27 @@ def _verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("holds" if ok else "**fails**")
 
 
+def _joint_limit_claim(r: pd.Series, where: str) -> list[tuple[str, str, str]]:
+    jl = sorted({str(k)[len("viol/") :] for k in r.index if str(k).startswith("viol/joint_limit_")})
+    if not jl:
+        return []
+    alphas = {n: _get(r, f"alpha_max/{n}") for n in jl}
+    alphas = {n: a for n, a in alphas.items() if math.isfinite(a) and a > 0.0}
+    worst = max(alphas, key=lambda n: alphas[n]) if alphas else "none"
+    amax = alphas.get(worst, 0.0)
+    passed = max(_get(r, f"viol/{n}") for n in jl)
+    ok = amax > 0.0 and passed <= 0.0
+    return [
+        (
+            "a joint nears its limit, its activation rises, never passes" + where,
+            _verdict(ok),
+            f"most active: {worst} (max alpha {amax:.3f}); largest excursion past a "
+            f"joint-limit bound {max(passed, 0.0):.2e} rad"
+            + ("" if amax > 0 else "; no joint enters its activation band in this scenario"),
+        )
+    ]
+
+
 def _claims_for(r: pd.Series, method: str, table: pd.DataFrame) -> list[tuple[str, str, str]]:
     rows: list[tuple[str, str, str]] = []
     # 1. manipulability
@@ -68,28 +89,10 @@ def _claims_for(r: pd.Series, method: str, table: pd.DataFrame) -> list[tuple[st
             )
         )
     # 2. joint limits
-    jl = sorted({str(k)[len("viol/") :] for k in r.index if str(k).startswith("viol/joint_limit_")})
-    if jl:
-        alphas = {n: _get(r, f"alpha_max/{n}") for n in jl}
-        alphas = {n: a for n, a in alphas.items() if math.isfinite(a)}
-        worst = max(alphas, key=lambda n: alphas[n]) if alphas else "-"
-        amax = alphas.get(worst, 0.0)
-        passed = max(_get(r, f"viol/{n}") for n in jl)
-        ok = amax > 0.0 and passed <= 0.0
-        rows.append(
-            (
-                "a joint nears its limit, its activation rises, never passes",
-                _verdict(ok),
-                f"most active: {worst} (max alpha {amax:.3f}); largest excursion past a "
-                f"joint-limit bound {max(passed, 0.0):.2e} rad"
-                + (
-                    ""
-                    if amax > 0
-                    else "; no joint enters its activation band in this scenario "
-                    "(the `joint_limits` stress scenario exercises it)"
-                ),
-            )
-        )
+    rows.extend(_joint_limit_claim(r, ""))
+    jr = _row(table, "joint_limits", method)
+    if jr is not None:
+        rows.extend(_joint_limit_claim(jr, " (same claim on the `joint_limits` stress scenario)"))
     # 3. elbow
     a = _get(r, "alpha_max/elbow_angle")
     if math.isfinite(a):
