@@ -49,6 +49,24 @@ with the level structure's layout cached between ticks: about 25 us instead of a
 (:func:`methods._qp_formulation.build_tasks`, :func:`find_bad_numbers`,
 :func:`build_hierarchy`); the tests check that both give the same blocks and costs.
 
+**Failures and fallback.** In daqp 0.11 the hierarchical driver (``daqp_hiqp``) returns exit
+flag 3 when the LDP of some level fails (infeasible, cycling or iteration limit, also the
+iteration limit summed over levels): it then restores the point of the levels above that
+level, which is *not* a solution of the whole hierarchy. It is a numerical failure of the
+soft-to-hard hand-over between levels (each level's soft rows become hard with their
+right-hand sides moved by ``lambda rho_soft``), not of the problem: on the closed-loop stacks
+of ``conflict`` (step 2) and ``singular`` (step 791) it happened at ``rho_soft = 1e-6``
+and ``1e-4`` (not at 1e-7 or 1e-8) in the last multi-row equality level, whatever the
+iteration limit, pivot or tolerance settings. Hence the default ``rho_soft = 1e-7``: on 700
+random conflicting and paper-like stacks plus those two it had no failure (1e-6: the two;
+1e-9 and 1e-10: 7 and 26) and the fewest answers failing :func:`verify_lexicographic`
+(3, against 6 at 1e-6 and 9 at 1e-8). A tick whose DAQP call still fails is retried with
+``retry_rho_soft`` (1e-6, then 1e-8; ``diagnostics["rho_retries"]``), and when these fail
+too the same lexicographic problem goes to the proxsuite cascade
+(:class:`methods.cascade_qp.CascadeQpProxsuite`, same formulation options), reported as
+``diagnostics["fallback"] = 1.0`` and counted in ``HqpDaqp.fallbacks``. The command fails
+only when DAQP and the cascade both fail (``fallback=False`` disables the cascade).
+
 Also provides :func:`lexicographic_optimum`, the oracle of the priority-fidelity metrics,
 with the KKT verification :func:`verify_lexicographic` that spares it the cascade.
 """
@@ -87,6 +105,7 @@ _ZERO_ROW = 1e-14
 _RANK_TOL = 1e-10  # relative singular-value threshold of the compression
 _EXIT_OK = (1, 2)  # optimal, soft optimal (some slack non-zero)
 _EXIT_NAMES = {
+    3: "a level's subproblem failed; DAQP returned the optimum of the levels above it",
     -1: "infeasible",
     -2: "cycling",
     -3: "unbounded",
@@ -760,6 +779,9 @@ def _lex_better(r1: list[float], r2: list[float], tol: float) -> bool:
     return False
 
 
+_DAQP_NUMERICAL = ("daqp exit flag", "daqp returned non-finite")
+"""Reasons of :func:`solve_hierarchy` that a retry or the cascade may cure."""
+
 VERIFY_ZERO = 1e-8
 """A level whose residual at y is at most this [rate units] counts as optimal (its cost
 cannot go below 0, so it is within 1e-8 of its optimum, under the 1e-7 tie tolerance)."""
@@ -910,10 +932,13 @@ class HqpDaqp(Method):
         regularization: eps of the final ``min 0.5 eps ||x||^2`` step over y and the
             explicit slacks (default 1.0) [dimensionless].
         primal_tol: DAQP primal feasibility tolerance (default 1e-9) [rate units].
-        rho_soft: DAQP soft-constraint regularization (default 1e-6); constraints of soft
-            levels are met to about this much (per-level residuals agree with the cascade
-            to about 1e-5).
+        rho_soft: DAQP soft-constraint regularization (default 1e-7, module docstring);
+            per-level residuals agree with the cascade to about 1e-5.
+        retry_rho_soft: rho_soft values tried in turn when the DAQP call fails (default
+            (1e-6, 1e-8)); ``()`` disables the retries.
         iter_limit: DAQP iteration limit (default 1000).
+        fallback: solve the tick with the proxsuite cascade when every DAQP call fails
+            (default True; module docstring); False fails the tick instead.
         builder: ``"numba"`` (default, compiled one-pass builder) or ``"numpy"``
             (reference builder); see the module docstring.
     """
@@ -925,8 +950,10 @@ class HqpDaqp(Method):
         row_normalization: str = "exact",
         regularization: float = 1.0,
         primal_tol: float = 1e-9,
-        rho_soft: float = 1e-6,
+        rho_soft: float = 1e-7,
+        retry_rho_soft: tuple[float, ...] = (1e-6, 1e-8),
         iter_limit: int = 1000,
+        fallback: bool = True,
         builder: str = "numba",
         **params: Any,
     ) -> None:
@@ -941,9 +968,24 @@ class HqpDaqp(Method):
         self.regularization = check_positive("regularization", regularization)
         self.primal_tol = check_positive("primal_tol", primal_tol)
         self.rho_soft = check_positive("rho_soft", rho_soft)
+        self.retry_rho_soft = tuple(
+            check_positive("retry_rho_soft", r) for r in tuple(retry_rho_soft)
+        )
         if int(iter_limit) < 1:
             raise ValueError(f"iter_limit must be a positive integer, got {iter_limit!r}")
         self.iter_limit = int(iter_limit)
+        if not isinstance(fallback, bool):
+            raise ValueError(f"fallback must be True or False, got {fallback!r}")
+        self.fallback = fallback
+        self._cascade: Method | None = None
+        self.retries = 0  # ticks solved by a retry_rho_soft value (since the last reset)
+        self.fallbacks = 0  # ticks solved by the cascade (since the last reset)
+
+    def reset(self) -> None:
+        self.retries = 0
+        self.fallbacks = 0
+        if self._cascade is not None:
+            self._cascade.reset()
 
     def setup(self, stack: Stack) -> None:
         """Compile the builder kernel (numba, cached on disk) on the first stack (untimed)."""
@@ -976,6 +1018,36 @@ class HqpDaqp(Method):
         y, reason, iters = solve_hierarchy(
             hqp, self.primal_tol, self.rho_soft, self.iter_limit, check=self.builder != "numba"
         )
+        retries = 0
+        if y is None and reason.startswith(_DAQP_NUMERICAL):
+            for rho in self.retry_rho_soft:
+                retries += 1
+                y, _, it = solve_hierarchy(hqp, self.primal_tol, rho, self.iter_limit, False)
+                iters += it
+                if y is not None:
+                    self.retries += 1
+                    break
+        diag = {"iterations": float(iters), "rho_retries": float(retries), "fallback": 0.0}
+        if y is None and self.fallback:
+            cmd = self._solve_cascade(stack)
+            if cmd.ok:
+                self.fallbacks += 1
+                diag["fallback"] = 1.0
+                return Command.from_y(cmd.y, stack.n_arm, diag)
+            reason += f"; cascade fallback: {cmd.reason}"
         if y is None:
-            return Command.failure(stack, reason, iterations=float(iters))
-        return Command.from_y(y, stack.n_arm, {"iterations": float(iters)})
+            return Command.failure(stack, reason, **diag)
+        return Command.from_y(y, stack.n_arm, diag)
+
+    def _solve_cascade(self, stack: Stack) -> Command:
+        """The same lexicographic problem by the proxsuite cascade (created on first use)."""
+        if self._cascade is None:
+            from methods.cascade_qp import CascadeQpProxsuite
+
+            self._cascade = CascadeQpProxsuite(
+                self.options.inequality_bound, self.options.inequality_inclusion
+            )
+        try:
+            return self._cascade.solve(stack)
+        except Exception as exc:  # the fallback must not stop the run either
+            return Command.failure(stack, f"{type(exc).__name__}: {exc}")

@@ -9,11 +9,14 @@ What pink and mink do, and what most users run today. With the rows of
                 l_i <= C_i y - s_i <= u_i               soft inequality rows
 
 * **Weights** ``w_k = base^(L-1-k)`` (geometric; the last level has weight 1). Default
-  ``base = 10``: with the paper's ten levels the weights span 1e9, about as far as double
-  precision lets the lowest level still move the solution (its cost must stay above the
-  rounding of the top level's, ~1e-16 relative); ``base = 100`` would span 1e18 and the
-  lower levels would vanish in rounding. A larger base approaches strict priority, a
-  smaller one trades priorities off more; no finite base gives strict priorities.
+  ``base = 4``: with the paper's ten levels the weights span 4^9 = 2.6e5, the range of the
+  handful of task costs pink and mink users set (a few orders of magnitude). ``base = 10``
+  spans 1e9: with the damping the Hessian's condition number reaches 1e15, and DAQP hit
+  its iteration limit on closed-loop stacks of ``conflict``, ``singular``, ``six_dof``,
+  ``random``, ``harbour`` and ``pool`` (within 10000 iterations too, and with 100 times the
+  damping on 5 of 8); at base 4 (condition number about 2.6e11) the same stacks solve in
+  3 to 37 iterations. A larger base approaches strict priority, a smaller one trades
+  priorities off more; no finite base gives strict priorities.
 * **Hard rows**: the inequality rows of the joint-limit levels (``hard_levels``) are hard
   constraints, as pink's and mink's configuration limits are. Their equality rows (if any)
   stay weighted costs.
@@ -25,9 +28,12 @@ What pink and mink do, and what most users run today. With the rows of
 * **Damping** ``lambda ||y||^2`` (``damping``, default 1e-6) keeps the QP strictly convex
   on rank-deficient stacks, like pink's and mink's damping/regularization terms.
 
-Back-ends: ``solver="daqp"`` (default; dense dual active set, ``daqp.solve``) or
-``"proxsuite"`` (dense proxqp, persistent and warm-started). A QP whose hard rows are
-infeasible (rank-deficient joint-limit rows asking for incompatible rates) returns
+Back-ends: ``solver="daqp"`` (default; dense dual active set, ``daqp.solve``, at most
+``iter_limit`` iterations) or ``"proxsuite"`` (dense proxqp, persistent and warm-started).
+When DAQP fails numerically (any exit flag but optimal and infeasible) the same QP goes
+to proxsuite (``fallback``, default True), reported as ``diagnostics["fallback"] = 1.0``
+and counted in ``WeightedQp.fallbacks``. A QP whose hard rows are infeasible
+(rank-deficient joint-limit rows asking for incompatible rates) returns
 ``Command.failure``.
 """
 
@@ -143,7 +149,8 @@ class WeightedQp(Method):
     """One weighted QP per tick (module docstring).
 
     Args:
-        base: geometric weight base, ``w_k = base^(L-1-k)`` (default 10), > 1.
+        base: geometric weight base, ``w_k = base^(L-1-k)`` (default 4, module docstring),
+            > 1.
         damping: lambda of ``lambda ||y||^2`` (default 1e-6) [dimensionless].
         hard_levels: ``"auto"`` (default), ``"none"`` or a tuple of level names whose
             inequality rows are hard constraints (see :func:`select_hard_levels`).
@@ -153,17 +160,22 @@ class WeightedQp(Method):
         solver: ``"daqp"`` (default) or ``"proxsuite"``.
         tolerance: the solver's primal tolerance (daqp ``primal_tol``, proxsuite
             ``eps_abs``; default 1e-9).
+        iter_limit: DAQP iteration limit (default 1000).
+        fallback: with ``solver="daqp"``, solve the QP with proxsuite when DAQP fails
+            numerically (default True); False fails the tick instead.
     """
 
     def __init__(
         self,
-        base: float = 10.0,
+        base: float = 4.0,
         damping: float = 1e-6,
         hard_levels: str | tuple[str, ...] = "auto",
         inequality_bound: str = "hard",
         inequality_inclusion: str = "in_band",
         solver: str = "daqp",
         tolerance: float = 1e-9,
+        iter_limit: int = 1000,
+        fallback: bool = True,
         **params: Any,
     ) -> None:
         super().__init__(**params)
@@ -182,10 +194,18 @@ class WeightedQp(Method):
         self._hard_options = FormulationOptions(inequality_bound, "always")
         self.solver = check_choice("solver", solver, SOLVERS)
         self.tolerance = check_positive("tolerance", tolerance)
+        if int(iter_limit) < 1:
+            raise ValueError(f"iter_limit must be a positive integer, got {iter_limit!r}")
+        self.iter_limit = int(iter_limit)
+        if not isinstance(fallback, bool):
+            raise ValueError(f"fallback must be True or False, got {fallback!r}")
+        self.fallback = fallback
         self._prox: tuple[tuple[int, int], Any] | None = None
+        self.fallbacks = 0  # ticks solved by proxsuite after DAQP failed (since the reset)
 
     def reset(self) -> None:
         self._prox = None
+        self.fallbacks = 0
 
     def build(self, stack: Stack) -> DenseQP:
         """The weighted QP of this stack (inspectable without solving).
@@ -214,16 +234,31 @@ class WeightedQp(Method):
             qp = self.build(stack)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
             return Command.failure(stack, f"building the weighted QP failed: {exc}")
-        try:
-            x, reason = self._solve_daqp(qp) if self.solver == "daqp" else self._solve_prox(qp)
-        except Exception as exc:  # a solver extension raising must not stop the run
-            x, reason = None, f"{self.solver} raised {type(exc).__name__}: {exc}"
+        x, reason, numerical = self._call(self.solver, qp)
+        diag = {"fallback": 0.0}
+        if x is None and numerical and self.fallback and self.solver == "daqp":
+            x, reason2, _ = self._call("proxsuite", qp)
+            if x is None:
+                reason += f"; proxsuite fallback: {reason2}"
+            else:
+                self.fallbacks += 1
+                diag["fallback"] = 1.0
         if x is None:
-            return Command.failure(stack, reason)
-        y = x[: qp.n_y]
-        if not np.isfinite(y).all():
-            return Command.failure(stack, f"{self.solver} returned non-finite values")
-        return Command.from_y(y, stack.n_arm)
+            return Command.failure(stack, reason, **diag)
+        return Command.from_y(x[: qp.n_y], stack.n_arm, diag)
+
+    def _call(self, solver: str, qp: DenseQP) -> tuple[Array | None, str, bool]:
+        """(x, "", True) or (None, reason, numerical); numerical is False when the hard rows
+        are infeasible (no other solver can help)."""
+        try:
+            x, reason = self._solve_daqp(qp) if solver == "daqp" else self._solve_prox(qp)
+        except Exception as exc:  # a solver extension raising must not stop the run
+            return None, f"{solver} raised {type(exc).__name__}: {exc}", True
+        if x is None:
+            return None, reason, "infeasible" not in reason
+        if not np.isfinite(x[: qp.n_y]).all():
+            return None, f"{solver} returned non-finite values", True
+        return x, "", True
 
     def _solve_daqp(self, qp: DenseQP) -> tuple[Array | None, str]:
         import daqp
@@ -231,7 +266,9 @@ class WeightedQp(Method):
         bu = np.clip(qp.u, -_BIG, _BIG)
         bl = np.clip(qp.l, -_BIG, _BIG)
         sense = np.zeros(qp.C.shape[0], dtype=np.int32)
-        x, _f, flag, _info = daqp.solve(qp.H, qp.g, qp.C, bu, bl, sense, primal_tol=self.tolerance)
+        x, _f, flag, _info = daqp.solve(
+            qp.H, qp.g, qp.C, bu, bl, sense, primal_tol=self.tolerance, iter_limit=self.iter_limit
+        )
         if flag not in (1, 2):
             return None, f"daqp exit flag {flag}" + (
                 " (hard rows infeasible)" if flag == -1 else ""
