@@ -36,12 +36,57 @@ Back-ends, all through the solvers' own APIs:
 
 Every cascade QP is feasible and bounded by construction, so the solvers' infeasibility
 detection is tightened (1e-12) against false reports on degenerate frozen sets; a
-warm-started solve that fails is retried cold once. A solver status other than solved, or
-non-finite output, returns ``Command.failure(stack, reason)``.
+warm-started solve that fails is retried cold once. The effort per QP is bounded (the
+degenerate frozen sets of conflicting levels made proxsuite spend seconds to minutes on
+one QP with 10000 outer and 1500 inner iterations, and fail anyway): proxsuite's warm
+attempt gets ``WARM_MAX_ITER`` = 50 outer iterations and a cold solve ``max_iter`` = 1000
+outer, ``max_iter_in`` = 100 inner ones (a well-posed level converges in 10-30).
 
-After the last level an extra QP ``min ||y||^2`` over the optimal set of all levels
-(``minimum_norm=True``) makes y the minimum-norm lexicographic optimum, as DAQP's final
-step and the exact pseudo-inverse give.
+**Minimum-norm step.** After the last level an extra QP ``min ||y||^2`` over the optimal
+set of all levels (``minimum_norm=True``) makes y the minimum-norm lexicographic optimum, as
+DAQP's final step and the exact pseudo-inverse give. The optimal set is the frozen set
+``{E y = e, fl <= F y <= fu}`` of every level, which in closed loop is very degenerate:
+the frozen equalities of the end-effector and vehicle levels leave one or two directions
+free, and many frozen inequality rows are active at the solver's tolerance (some even
+constant on the affine set ``E y = e``). Solved as is, proxsuite reported it primal
+infeasible and OSQP ran out of iterations on real ticks of ``smoke_paper`` and
+``smoke_harbour`` although the last level's y meets every row. The step is therefore
+solved in reduced form:
+
+* the frozen equalities are eliminated: ``y = y_p + N z`` with N an orthonormal basis of
+  the null space of E and ``y_p`` the projection of the last level's y onto the row space
+  of E, so ``||y||^2 = ||y_p||^2 + ||z||^2`` and the step is ``min ||z||^2`` over
+  ``fl - F y_p <= (F N) z <= fu - F y_p`` (no equality left). When E has full rank the
+  optimal set is one point and no QP is solved; when no inequality row is left,
+  ``z = 0``; with one free direction (the usual case: 10 frozen equality rows of 11
+  columns on the paper's stack) the set is an interval and its point nearest to 0 is
+  computed exactly, without a solver and without relaxation;
+* frozen inequality rows that are constant on the affine set (``||F_i N|| <= 1e-9
+  ||F_i||``) are dropped: the last level's y meets them and no z can change them;
+* with two or more free directions the QP goes to the back-end with its bounds relaxed by
+  ``delta`` = ``min_norm_tolerance`` (default 10 times the back-end's absolute tolerance:
+  1e-8 for proxsuite, 1e-6 for OSQP, 1e-8 for cvxpy) [rate units], so that rows active
+  at the solver's tolerance cannot make the step infeasible (a frozen row may then be
+  violated by up to delta, which moves its level's residual by at most about delta),
+  and with a bounded effort (``MIN_NORM_MAX_ITER``).
+
+If the step still fails (solver status, non-finite output, or a result violating the
+frozen rows by more than ``10 delta``), y falls back to the last level's solution, which
+is already lexicographically optimal up to the regularization eps and only not
+minimum-norm in the freedom the hierarchy leaves; ``Command.diagnostics`` then carries
+``min_norm_fallback = 1`` (0 otherwise). ``fallback=False`` turns this into a failure.
+
+**Level fallback.** A level QP (with its slacks) is feasible whatever the frozen set, so
+a solver status other than solved after the cold retry is a numerical failure of the
+solver, not a property of the problem. With ``fallback=True`` (default) the level is then
+frozen at the previous level's solution (which meets every earlier frozen row, so the
+higher priorities keep their optima; only this level may be suboptimal, which the
+harness's priority-fidelity sampling sees) and the cascade goes on; the number of such
+levels is ``level_fallbacks`` in ``Command.diagnostics``. What still fails the tick with
+``Command.failure``: NaN or absurd entries in the stack (refused before any solve), a
+solver raising an exception, a solver reporting success with non-finite numbers, every
+level QP of the tick failing (the solver is then broken, not inaccurate), and any
+failure with ``fallback=False``.
 
 Run ``python -m methods.cascade_qp`` for the solve times of the QP methods on the
 paper-like random stack and on the paper's stack at its start state.
@@ -50,7 +95,7 @@ paper-like random stack and on the paper's stack at its start state.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -73,6 +118,16 @@ from methods._qp_formulation import (
 FAMILY = "cascaded QPs"
 
 
+WARM_MAX_ITER = 50
+"""proxsuite: outer-iteration limit of a warm-started solve before the cold retry."""
+MIN_NORM_SLOT = -1
+"""Solver-cache slot of the minimum-norm step (levels use their index)."""
+MIN_NORM_MAX_ITER = 100
+"""Iteration limit of the minimum-norm step's QP (proxsuite outer and inner; OSQP x 20)."""
+CONSTANT_ROW_RTOL = 1e-9
+"""A frozen row with ``||F_i N|| <= CONSTANT_ROW_RTOL ||F_i||`` is constant on ``E y = e``."""
+
+
 class _Cascade(Method):
     """Shared driver: build the tasks, solve level by level, freeze each optimum.
 
@@ -86,7 +141,14 @@ class _Cascade(Method):
         minimum_norm: after the last level, solve ``min ||y||^2`` over the optimal set of
             all levels (default True), so that y is the minimum-norm lexicographic optimum
             (as DAQP's final step and the exact pseudo-inverse give) rather than a point
-            picked by the tiny eps, which solver tolerances cannot resolve. Costs one QP.
+            picked by the tiny eps, which solver tolerances cannot resolve. Costs one QP
+            in reduced form (module docstring).
+        fallback: on a numerical failure of a level QP or of the minimum-norm step, go on
+            with the previous level's solution and count it in the diagnostics
+            (default True; module docstring); False fails the tick instead.
+        min_norm_tolerance: relaxation delta of the frozen inequality bounds in the
+            minimum-norm step [rate units]; None (default) for 10 times the back-end's
+            absolute tolerance.
     """
 
     def __init__(
@@ -95,17 +157,37 @@ class _Cascade(Method):
         inequality_inclusion: str = "always",
         regularization: float = 1e-10,
         minimum_norm: bool = True,
+        fallback: bool = True,
+        min_norm_tolerance: float | None = None,
         **params: Any,
     ) -> None:
         super().__init__(**params)
-        if not isinstance(minimum_norm, bool):
-            raise ValueError(f"minimum_norm must be True or False, got {minimum_norm!r}")
+        for flag, value in (("minimum_norm", minimum_norm), ("fallback", fallback)):
+            if not isinstance(value, bool):
+                raise ValueError(f"{flag} must be True or False, got {value!r}")
         self.minimum_norm = minimum_norm
+        self.fallback = fallback
+        self._min_norm_tolerance = (
+            None
+            if min_norm_tolerance is None
+            else check_positive("min_norm_tolerance", min_norm_tolerance, allow_zero=True)
+        )
         self._final = False
         check_choice("inequality_bound", inequality_bound, INEQUALITY_BOUNDS)
         check_choice("inequality_inclusion", inequality_inclusion, INEQUALITY_INCLUSIONS)
         self.options = FormulationOptions(inequality_bound, inequality_inclusion)
         self.regularization = check_positive("regularization", regularization, allow_zero=True)
+
+    @property
+    def min_norm_tolerance(self) -> float:
+        """delta of the minimum-norm step [rate units] (default 10 x the solver tolerance)."""
+        if self._min_norm_tolerance is not None:
+            return self._min_norm_tolerance
+        return 10.0 * self._solver_tolerance()
+
+    def _solver_tolerance(self) -> float:
+        """The back-end's absolute tolerance [rate units]."""
+        raise NotImplementedError
 
     def setup(self, stack: Stack) -> None:
         """Create the per-level solver objects on the first stack (untimed)."""
@@ -119,6 +201,24 @@ class _Cascade(Method):
         """Solve level k; return (y, "") or (None, reason)."""
         raise NotImplementedError
 
+    def _call_level(
+        self, k: int, task: LevelTask, frozen: Frozen
+    ) -> tuple[Array | None, str, bool]:
+        """``_solve_level`` guarded: (y, reason, numerical) with numerical False when fatal.
+
+        A solver status other than solved is numerical (the QP is feasible by
+        construction); an exception or a non-finite "solution" is fatal.
+        """
+        try:
+            y_k, reason = self._solve_level(k, task, frozen)
+        except Exception as exc:  # a solver extension raising must not stop the run
+            return None, f"{type(exc).__name__}: {exc}", False
+        if y_k is None:
+            return None, reason, True
+        if not np.isfinite(y_k).all():
+            return None, "non-finite solution", False
+        return y_k, "", True
+
     def solve(self, stack: Stack) -> Command:
         try:
             tasks = self.build(stack)
@@ -130,7 +230,8 @@ class _Cascade(Method):
         n = stack.n
         y = np.zeros(n)
         frozen = Frozen.empty(n)
-        solved = 0
+        solved = qp_ok = level_fallbacks = 0
+        first_reason = ""
         for k, task in enumerate(tasks):
             if not task.m:
                 continue
@@ -142,41 +243,132 @@ class _Cascade(Method):
                     frozen = freeze_level(frozen, task, y)
                     solved += 1
                     continue
-            try:
-                y_k, reason = self._solve_level(k, task, frozen)
-            except Exception as exc:  # a solver extension raising must not stop the run
-                y_k, reason = None, f"{type(exc).__name__}: {exc}"
+            y_k, reason, numerical = self._call_level(k, task, frozen)
             if y_k is None:
-                return Command.failure(stack, f"level {k} ({task.name!r}): {reason}")
-            if not np.isfinite(y_k).all():
-                return Command.failure(stack, f"level {k} ({task.name!r}): non-finite solution")
-            y = y_k
+                if not (numerical and self.fallback):
+                    return Command.failure(stack, f"level {k} ({task.name!r}): {reason}")
+                # the QP is feasible by construction: a numerical failure of the solver.
+                # Freeze the level at the previous level's y (it meets every frozen row)
+                level_fallbacks += 1
+                first_reason = first_reason or f"level {k} ({task.name!r}): {reason}"
+            else:
+                y = y_k
+                qp_ok += 1
             frozen = freeze_level(frozen, task, y)
             solved += 1
+        if level_fallbacks and not qp_ok:
+            return Command.failure(stack, f"every level QP failed; first: {first_reason}")
+        min_norm_fallback = 0.0
         if self.minimum_norm and solved:
-            final = LevelTask(
-                name="minimum_norm",
-                A=np.zeros((0, n)),
-                b=np.zeros(0),
-                C=np.zeros((0, n)),
-                l=np.zeros(0),
-                u=np.zeros(0),
-            )
-            self._final = True
-            try:
-                y_k, reason = self._solve_level(len(tasks), final, frozen)
-            except Exception as exc:
-                y_k, reason = None, f"{type(exc).__name__}: {exc}"
-            finally:
-                self._final = False
-            if y_k is None or not np.isfinite(y_k).all():
-                return Command.failure(stack, f"minimum-norm step: {reason or 'non-finite'}")
-            y = y_k
-        return Command.from_y(y, stack.n_arm, {"qp_levels": float(solved)})
+            y_mn, reason, numerical = self._minimum_norm(frozen, y)
+            if y_mn is None:
+                if not (numerical and self.fallback):
+                    return Command.failure(stack, f"minimum-norm step: {reason}")
+                min_norm_fallback = 1.0  # y (the last level's) is lexicographically optimal
+            else:
+                y = y_mn
+        return Command.from_y(
+            y,
+            stack.n_arm,
+            {
+                "qp_levels": float(solved),
+                "level_fallbacks": float(level_fallbacks),
+                "min_norm_fallback": min_norm_fallback,
+            },
+        )
+
+    def _minimum_norm(self, frozen: Frozen, y: Array) -> tuple[Array | None, str, bool]:
+        """``min ||y||^2`` over the frozen set, in reduced form (module docstring).
+
+        Args:
+            frozen: the frozen optima of every level.
+            y: the last level's solution (meets every frozen row).
+
+        Returns:
+            (minimum-norm y, "", True), or (None, reason, numerical) with numerical as in
+            :meth:`_call_level` (a result violating the frozen rows is numerical).
+        """
+        red = reduce_frozen(frozen, y)
+        N, y_p, G, gl, gu = red.N, red.y_p, red.frozen.F, red.frozen.fl, red.frozen.fu
+        m = N.shape[1]
+        if not m:
+            return y, "", True  # E has full rank: the optimal set is the point y
+        if not G.shape[0]:
+            return y_p, "", True
+        if m == 1:  # one free direction: the optimal set is an interval, solved exactly
+            g = G[:, 0]
+            lo_g, hi_g = gl / g, gu / g
+            lo = float(np.max(np.where(g > 0.0, lo_g, hi_g)))
+            hi = float(np.min(np.where(g > 0.0, hi_g, lo_g)))
+            if lo > hi:  # a point up to rounding: the last level's y
+                return y, "", True
+            return y_p + N[:, 0] * min(max(0.0, lo), hi), "", True
+        delta = self.min_norm_tolerance
+        relaxed = Frozen(red.frozen.E, red.frozen.e, G, gl - delta, gu + delta)
+        self._final = True
+        try:
+            z, reason, numerical = self._call_level(MIN_NORM_SLOT, _empty_task(m), relaxed)
+        finally:
+            self._final = False
+        if z is None:
+            return None, reason, numerical
+        y_mn = y_p + N @ z
+        F, fl, fu = frozen.F, frozen.fl, frozen.fu
+        fy = F @ y_mn
+        viol = float(max(np.max(fl - fy, initial=0.0), np.max(fy - fu, initial=0.0)))
+        if viol > 10.0 * delta + 1e-12:
+            return None, f"the result violates the frozen rows by {viol:.3g}", True
+        return y_mn, "", True
 
     def _eps(self) -> float:
         """The regularization of the QP being built: 1 in the minimum-norm step."""
         return 1.0 if self._final else self.regularization
+
+
+def _empty_task(n: int) -> LevelTask:
+    """A level without rows over n variables (the cost of the minimum-norm step)."""
+    z = np.zeros(0)
+    return LevelTask("minimum_norm", np.zeros((0, n)), z, np.zeros((0, n)), z, z)
+
+
+class Reduction(NamedTuple):
+    """The frozen set in the coordinates z of the affine set ``E y = e``: ``y = y_p + N z``.
+
+    Attributes:
+        N: (n, n - r) orthonormal basis of the null space of E (r = its numerical rank).
+        y_p: (n,) the point of the affine set closest to 0 (orthogonal to N).
+        frozen: the frozen inequalities in z, without equality rows: ``F N`` and the
+            bounds minus ``F y_p``, rows constant on the affine set dropped.
+    """
+
+    N: Array
+    y_p: Array
+    frozen: Frozen
+
+
+def reduce_frozen(frozen: Frozen, y: Array) -> Reduction:
+    """Eliminate the frozen equalities of ``frozen`` around y, a point that meets them.
+
+    ``||y_p + N z||^2 = ||y_p||^2 + ||z||^2``, so a cost ``eps ||y||^2`` becomes
+    ``eps ||z||^2`` up to a constant. Frozen inequality rows with ``||F_i N|| <=``
+    :data:`CONSTANT_ROW_RTOL` ``||F_i||`` are constant on the affine set (y meets them) and
+    are dropped: on such rows QP solvers report false infeasibility.
+    """
+    E, _, F, fl, fu = frozen
+    n = y.size
+    if E.shape[0]:
+        _, S, Vt = np.linalg.svd(E, full_matrices=True)
+        r = int(np.sum(S > 1e-10 * S[0])) if S.size and S[0] > 0.0 else 0
+        N = Vt[r:].T
+        y_p = y - N @ (N.T @ y)
+    else:
+        N, y_p = np.eye(n), np.zeros(n)
+    m = N.shape[1]
+    G = F @ N
+    fy = F @ y_p
+    keep = np.linalg.norm(G, axis=1) > CONSTANT_ROW_RTOL * np.linalg.norm(F, axis=1)
+    out = Frozen(np.zeros((0, m)), np.zeros(0), G[keep], fl[keep] - fy[keep], fu[keep] - fy[keep])
+    return Reduction(N, y_p, out)
 
 
 @register_method(
@@ -189,11 +381,16 @@ class CascadeQpProxsuite(_Cascade):
     """Kanoun cascade with persistent warm-started proxsuite dense QPs (module docstring).
 
     Args:
-        inequality_bound, inequality_inclusion, regularization, minimum_norm: see
-            :class:`_Cascade`.
+        inequality_bound, inequality_inclusion, regularization, minimum_norm, fallback,
+            min_norm_tolerance: see :class:`_Cascade`.
         eps_abs: proxsuite absolute tolerance (default 1e-9) [rate units].
         eps_rel: proxsuite relative tolerance (default 0).
-        max_iter: proxsuite iteration limit (default 10000).
+        max_iter: proxsuite limit of outer (ALM) iterations of a cold solve (default 1000;
+            a warm-started solve gets at most ``WARM_MAX_ITER`` = 50 before the cold retry).
+            Well-posed level QPs converge in 10-30; the rest are the degenerate frozen sets
+            of conflicting levels, where proxsuite took up to minutes per QP with 10000 outer
+            and 1500 inner iterations and then fails anyway (module docstring, fallback).
+        max_iter_in: proxsuite limit of inner iterations per outer one (default 100).
     """
 
     def __init__(
@@ -202,23 +399,38 @@ class CascadeQpProxsuite(_Cascade):
         inequality_inclusion: str = "always",
         regularization: float = 1e-10,
         minimum_norm: bool = True,
+        fallback: bool = True,
+        min_norm_tolerance: float | None = None,
         eps_abs: float = 1e-9,
         eps_rel: float = 0.0,
-        max_iter: int = 10000,
+        max_iter: int = 1000,
+        max_iter_in: int = 100,
         **params: Any,
     ) -> None:
         super().__init__(
-            inequality_bound, inequality_inclusion, regularization, minimum_norm, **params
+            inequality_bound,
+            inequality_inclusion,
+            regularization,
+            minimum_norm,
+            fallback,
+            min_norm_tolerance,
+            **params,
         )
         self.eps_abs = check_positive("eps_abs", eps_abs)
         self.eps_rel = check_positive("eps_rel", eps_rel, allow_zero=True)
         if int(max_iter) < 1:
             raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
         self.max_iter = int(max_iter)
+        if int(max_iter_in) < 1:
+            raise ValueError(f"max_iter_in must be a positive integer, got {max_iter_in!r}")
+        self.max_iter_in = int(max_iter_in)
         self._qps: dict[int, tuple[tuple[int, int, int], Any]] = {}
 
     def reset(self) -> None:
         self._qps.clear()
+
+    def _solver_tolerance(self) -> float:
+        return self.eps_abs
 
     def _solve_level(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Array | None, str]:
         import proxsuite
@@ -233,6 +445,8 @@ class CascadeQpProxsuite(_Cascade):
         if entry is not None and entry[0] == key:
             solver = entry[1]
             solver.update(H=qp.H, g=qp.g, A=A, b=b, C=C, l=lo, u=up)
+            # a warm start that does not converge quickly will not: cap it, then go cold
+            solver.settings.max_iter = min(solver.settings.max_iter, WARM_MAX_ITER)
             solver.solve()
             if solver.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
                 solver = None  # a warm start from a very different tick can fail: go cold
@@ -242,6 +456,10 @@ class CascadeQpProxsuite(_Cascade):
             s.eps_abs = self.eps_abs
             s.eps_rel = self.eps_rel
             s.max_iter = self.max_iter
+            s.max_iter_in = self.max_iter_in
+            if self._final:  # a refinement with a fallback: bounded effort
+                s.max_iter = min(self.max_iter, MIN_NORM_MAX_ITER)
+                s.max_iter_in = MIN_NORM_MAX_ITER
             s.verbose = False
             # every cascade QP is feasible and bounded by construction (slacks, eps > 0 or
             # unit slack weights); proxsuite's default infeasibility thresholds (1e-4)
@@ -301,15 +519,17 @@ class CascadeQpOsqp(_Cascade):
     one free dummy row (OSQP needs m >= 1 for an update-able pattern).
 
     Args:
-        inequality_bound, inequality_inclusion, regularization, minimum_norm: see
-            :class:`_Cascade`.
+        inequality_bound, inequality_inclusion, regularization, minimum_norm, fallback,
+            min_norm_tolerance: see :class:`_Cascade`.
         eps_abs: OSQP absolute tolerance (default 1e-7).
         eps_rel: OSQP relative tolerance (default 1e-7).
         polishing: OSQP solution polishing (default False). Polishing recovers a
             high-accuracy solution once the active set is identified, but OSQP 1.1.3 prints
             "Polishing not needed ..." to stdout unconditionally whenever no constraint is
             active, which floods a closed-loop run; the tests turn it on.
-        max_iter: OSQP iteration limit (default 20000).
+        max_iter: OSQP iteration limit (default 20000). On the degenerate frozen sets of
+            the ``singular`` and ``conflict`` stress scenarios the last level often reaches
+            it (first-order method): the level then falls back (module docstring).
     """
 
     def __init__(
@@ -318,6 +538,8 @@ class CascadeQpOsqp(_Cascade):
         inequality_inclusion: str = "always",
         regularization: float = 1e-10,
         minimum_norm: bool = True,
+        fallback: bool = True,
+        min_norm_tolerance: float | None = None,
         eps_abs: float = 1e-7,
         eps_rel: float = 1e-7,
         polishing: bool = False,
@@ -325,7 +547,13 @@ class CascadeQpOsqp(_Cascade):
         **params: Any,
     ) -> None:
         super().__init__(
-            inequality_bound, inequality_inclusion, regularization, minimum_norm, **params
+            inequality_bound,
+            inequality_inclusion,
+            regularization,
+            minimum_norm,
+            fallback,
+            min_norm_tolerance,
+            **params,
         )
         self.eps_abs = check_positive("eps_abs", eps_abs)
         self.eps_rel = check_positive("eps_rel", eps_rel, allow_zero=True)
@@ -339,6 +567,9 @@ class CascadeQpOsqp(_Cascade):
 
     def reset(self) -> None:
         self._solvers.clear()
+
+    def _solver_tolerance(self) -> float:
+        return self.eps_abs
 
     def _solve_level(self, k: int, task: LevelTask, frozen: Frozen) -> tuple[Array | None, str]:
         import osqp
@@ -378,7 +609,9 @@ class CascadeQpOsqp(_Cascade):
                 eps_abs=self.eps_abs,
                 eps_rel=self.eps_rel,
                 polishing=self.polishing,
-                max_iter=self.max_iter,
+                max_iter=min(self.max_iter, 20 * MIN_NORM_MAX_ITER)
+                if self._final
+                else self.max_iter,
                 warm_starting=True,
                 # feasible and bounded by construction: no false infeasibility reports
                 eps_prim_inf=1e-12,
@@ -405,8 +638,8 @@ class CascadeQpCvxpy(_Cascade):
     Problem whose Parameters are then set, so a closed loop compiles each level once.
 
     Args:
-        inequality_bound, inequality_inclusion, regularization, minimum_norm: see
-            :class:`_Cascade`.
+        inequality_bound, inequality_inclusion, regularization, minimum_norm, fallback,
+            min_norm_tolerance: see :class:`_Cascade`.
         solver: cvxpy solver name (default ``"CLARABEL"``); must be installed.
         tolerance: the solver's feasibility and gap tolerances (default 1e-9), passed as
             ``tol_feas``, ``tol_gap_abs``, ``tol_gap_rel`` to Clarabel and as ``eps_abs``,
@@ -419,12 +652,20 @@ class CascadeQpCvxpy(_Cascade):
         inequality_inclusion: str = "always",
         regularization: float = 1e-10,
         minimum_norm: bool = True,
+        fallback: bool = True,
+        min_norm_tolerance: float | None = None,
         solver: str = "CLARABEL",
         tolerance: float = 1e-9,
         **params: Any,
     ) -> None:
         super().__init__(
-            inequality_bound, inequality_inclusion, regularization, minimum_norm, **params
+            inequality_bound,
+            inequality_inclusion,
+            regularization,
+            minimum_norm,
+            fallback,
+            min_norm_tolerance,
+            **params,
         )
         import cvxpy as cp
 
@@ -434,6 +675,9 @@ class CascadeQpCvxpy(_Cascade):
 
     def reset(self) -> None:
         self._problems.clear()
+
+    def _solver_tolerance(self) -> float:
+        return self.tolerance
 
     def _solver_options(self) -> dict[str, float]:
         t = self.tolerance

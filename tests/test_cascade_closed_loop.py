@@ -1,0 +1,237 @@
+"""Kanoun cascades in closed loop: degenerate frozen sets, minimum-norm step, fallbacks.
+
+In closed loop on ``smoke_paper`` the minimum-norm step of the cascades used to fail whole
+runs (proxsuite: primal infeasible at step 29; OSQP: maximum iterations at step 93) on
+frozen sets where the last level's y meets every row. The stacks of such a run are
+recorded here by a small wrapper method and replayed (they include the tick t = 0.29 s on
+which the former proxsuite minimum-norm step reported primal infeasibility); synthetic
+frozen sets of the same kind (equalities leaving one or two free directions, inequality rows active at rounding
+level or constant on the affine set) check the reduced minimum-norm step directly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.contract import Command, Level, Objective, Stack
+from bench.registry import make_method
+from bench.runner import RunSpec, run
+from bench.testing import LevelSpec, random_stack
+from methods import cascade_qp
+from methods._qp_formulation import Frozen, level_residuals
+from methods.hqp_daqp import lexicographic_optimum
+
+RECORDED: list[Stack] = []
+
+
+class RecordingCascade(cascade_qp.CascadeQpProxsuite):
+    """The proxsuite cascade, keeping every Stack it is asked to solve."""
+
+    def solve(self, stack: Stack) -> Command:
+        RECORDED.append(stack)
+        return super().solve(stack)
+
+
+@pytest.fixture(scope="module")
+def closed_loop_stacks() -> list[Stack]:
+    """The Stacks of 1 s of ``smoke_paper`` (100 ticks), recorded from the closed loop."""
+    RECORDED.clear()
+    spec = RunSpec(
+        suite="test",
+        scenario="smoke_paper",
+        method=f"{__name__}:RecordingCascade",
+        duration=1.0,
+        fidelity_every=0,
+    )
+    result = run(spec)
+    assert result.row["status"] == "ok", result.row["reason"]
+    assert (result.trace["diag/min_norm_fallback"] == 0).all()
+    stacks = list(RECORDED[1:])  # the first is the untimed setup call on the same stack
+    RECORDED.clear()
+    return stacks
+
+
+# per-level residual agreement with the oracle. The default eps = 1e-10 biases the last
+# level by up to 1e-5 on these stacks (O(eps ||y|| / sigma_min^2), pre-existing and
+# independent of the minimum-norm step), so the residuals are compared with eps = 1e-12
+TIGHT = {
+    "cascade_qp.proxsuite": {"eps_abs": 1e-10, "regularization": 1e-12},
+    "cascade_qp.osqp": {"regularization": 1e-12},
+}
+
+
+@pytest.mark.parametrize("name", list(TIGHT))
+def test_replayed_closed_loop_stacks_solve_to_the_lexicographic_optimum(
+    name: str, closed_loop_stacks: list[Stack]
+) -> None:
+    assert len(closed_loop_stacks) == 100
+    for params in ({}, TIGHT[name]):
+        m = make_method(name, **params)  # one instance: warm starts as in the closed loop
+        m.setup(closed_loop_stacks[0])
+        for stack in closed_loop_stacks:
+            cmd = m.solve(stack)
+            assert cmd.ok, f"{params} t={stack.time:.2f}: {cmd.reason}"
+            assert cmd.diagnostics["min_norm_fallback"] == 0.0, f"{params} t={stack.time:.2f}"
+            assert cmd.diagnostics["level_fallbacks"] == 0.0, f"{params} t={stack.time:.2f}"
+    for stack in closed_loop_stacks[::9]:  # every 9th (the oracle costs a DAQP solve)
+        cmd = m.solve(stack)
+        _, r_ref = lexicographic_optimum(stack)
+        np.testing.assert_allclose(level_residuals(stack, cmd.y), r_ref, atol=1e-6, err_msg=name)
+
+
+def test_osqp_cascade_runs_the_closed_loop_without_failure() -> None:
+    spec = RunSpec(suite="test", scenario="smoke_paper", method="cascade_qp.osqp", duration=1.0)
+    result = run(spec)
+    assert result.row["status"] == "ok", result.row["reason"]
+    assert (result.trace["diag/min_norm_fallback"] == 0).all()
+
+
+def _degenerate_frozen(rng: np.random.Generator, n: int, free: int) -> tuple[Frozen, np.ndarray]:
+    """A frozen set as the closed loop builds it, with its exact minimum-norm point.
+
+    E: n - free orthonormal rows. F: rows constant on E y = e (in the row space of E),
+    pairs of nearly parallel rows active from both sides at y, and inactive rows. The
+    optimal set is then a thin slab through y.
+    """
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    E = Q[: n - free]
+    y = rng.standard_normal(n)
+    e = E @ y
+    rows, lo, up = [], [], []
+    for _ in range(3):  # constant on the affine set, frozen exactly at their value
+        f = rng.standard_normal(n - free) @ E
+        rows.append(f)
+        v = f @ y
+        lo.append(v if rng.random() < 0.5 else -np.inf)
+        up.append(v + 1e-17 if lo[-1] == -np.inf else np.inf)
+    d = rng.standard_normal(n)
+    for s in (1.0, -1.0):  # nearly parallel, one active as a lower, one as an upper bound
+        f = s * d + 1e-9 * rng.standard_normal(n)
+        rows.append(f)
+        lo.append(f @ y)
+        up.append(np.inf)
+    for _ in range(4):  # inactive rows
+        f = rng.standard_normal(n)
+        rows.append(f)
+        lo.append(f @ y - 1.0)
+        up.append(f @ y + 1.0)
+    F = np.array(rows)
+    return Frozen(E, e, F, np.array(lo), np.array(up)), y
+
+
+@pytest.mark.parametrize("name", ["cascade_qp.proxsuite", "cascade_qp.osqp"])
+@pytest.mark.parametrize("free", [1, 2, 3])
+def test_minimum_norm_step_on_degenerate_frozen_sets(name: str, free: int) -> None:
+    rng = np.random.default_rng(40 + free)
+    m = make_method(name)
+    assert isinstance(m, cascade_qp._Cascade)
+    for _ in range(5):
+        frozen, y = _degenerate_frozen(rng, 11, free)
+        y_mn, reason, _ = m._minimum_norm(frozen, y)
+        assert y_mn is not None, reason
+        tol = 10 * m.min_norm_tolerance
+        np.testing.assert_allclose(frozen.E @ y_mn, frozen.e, atol=1e-12)
+        fy = frozen.F @ y_mn
+        assert (fy >= frozen.fl - tol).all() and (fy <= frozen.fu + tol).all()
+        assert np.linalg.norm(y_mn) <= np.linalg.norm(y) + tol
+        y_ref = _reference_minimum_norm(frozen)
+        np.testing.assert_allclose(np.linalg.norm(y_mn), np.linalg.norm(y_ref), atol=1e-6)
+
+
+def _reference_minimum_norm(frozen: Frozen) -> np.ndarray:
+    """min ||y||^2 over the frozen set as it stands, by cvxpy/Clarabel (interior point)."""
+    import cvxpy as cp
+
+    y = cp.Variable(frozen.E.shape[1])
+    lo, up = np.isfinite(frozen.fl), np.isfinite(frozen.fu)
+    cons = [frozen.E @ y == frozen.e]
+    cons += [frozen.F[lo] @ y >= frozen.fl[lo], frozen.F[up] @ y <= frozen.fu[up]]
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(y)), cons)
+    prob.solve(solver="CLARABEL")
+    assert y.value is not None, prob.status
+    return np.asarray(y.value)
+
+
+def _conflicting_stack(rng: np.random.Generator) -> Stack:
+    specs = [
+        LevelSpec(rows=4, kind="lower", activation="active"),
+        LevelSpec(rows=3),
+        LevelSpec(rows=3, conflict_with=1),
+        LevelSpec(rows=4),
+    ]
+    return random_stack(rng, specs)
+
+
+def test_a_failing_level_falls_back_to_the_previous_solution(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    stack = _conflicting_stack(np.random.default_rng(3))
+    exact = make_method("cascade_qp.proxsuite").solve(stack)
+    r_exact = level_residuals(stack, exact.y)
+    original = cascade_qp.CascadeQpProxsuite._solve_level
+
+    def fail_level_2(self, k, task, frozen):
+        if k == 2 and not self._final:
+            return None, "forced failure"
+        return original(self, k, task, frozen)
+
+    monkeypatch.setattr(cascade_qp.CascadeQpProxsuite, "_solve_level", fail_level_2)
+    cmd = make_method("cascade_qp.proxsuite").solve(stack)
+    assert cmd.ok, cmd.reason
+    assert cmd.diagnostics["level_fallbacks"] == 1.0
+    r = level_residuals(stack, cmd.y)
+    np.testing.assert_allclose(r[:2], r_exact[:2], atol=1e-6)  # higher levels kept
+    strict = make_method("cascade_qp.proxsuite", fallback=False).solve(stack)
+    assert not strict.ok and "forced failure" in strict.reason
+
+
+def test_every_level_failing_or_raising_is_still_a_failure(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    stack = _conflicting_stack(np.random.default_rng(4))
+
+    def fail(self, k, task, frozen):
+        return None, "forced failure"
+
+    monkeypatch.setattr(cascade_qp.CascadeQpProxsuite, "_solve_level", fail)
+    cmd = make_method("cascade_qp.proxsuite").solve(stack)
+    assert not cmd.ok and "every level QP failed" in cmd.reason
+
+    def boom(self, k, task, frozen):
+        raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(cascade_qp.CascadeQpProxsuite, "_solve_level", boom)
+    cmd = make_method("cascade_qp.proxsuite").solve(stack)
+    assert not cmd.ok and "solver crashed" in cmd.reason
+
+
+def test_a_failing_minimum_norm_step_keeps_the_last_level_solution(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # two levels on three columns: the hierarchy leaves two free directions and an active
+    # lower bound, so the minimum-norm step goes to the solver
+    row = np.array([[1.0, 0.0, 0.0]])
+    fix = Objective("fix", "equality", np.array([0.5]), row, gain=1.0)
+    lo = Objective("lo", "lower", np.array([-1.0]), np.array([[0.0, 1.0, 1.0]]), 0.0, 0.1)
+    stack = Stack((Level("A", (fix,)), Level("B", (lo,))), n_arm=2, n_vehicle=1, dt=0.01)
+    plain = make_method("cascade_qp.proxsuite", minimum_norm=False).solve(stack)
+    good = make_method("cascade_qp.proxsuite").solve(stack)
+    assert good.ok and good.diagnostics["min_norm_fallback"] == 0.0
+    np.testing.assert_allclose(good.y, [-0.5, 0.5, 0.5], atol=1e-7)
+    original = cascade_qp.CascadeQpProxsuite._solve_level
+
+    def fail_final(self, k, task, frozen):
+        if self._final:
+            return None, "forced failure"
+        return original(self, k, task, frozen)
+
+    monkeypatch.setattr(cascade_qp.CascadeQpProxsuite, "_solve_level", fail_final)
+    cmd = make_method("cascade_qp.proxsuite").solve(stack)
+    assert cmd.ok and cmd.diagnostics["min_norm_fallback"] == 1.0
+    np.testing.assert_allclose(cmd.y, plain.y, atol=1e-12)
+    np.testing.assert_allclose(
+        level_residuals(stack, cmd.y), level_residuals(stack, good.y), atol=1e-7
+    )
+    strict = make_method("cascade_qp.proxsuite", fallback=False).solve(stack)
+    assert not strict.ok and "minimum-norm step" in strict.reason
