@@ -52,16 +52,20 @@ def default_stack() -> Stack:
     return random_stack(np.random.default_rng(0), paper_like_specs())
 
 
-def paper_stack(vehicle_tick: bool = True) -> Stack:
-    """The Stack of ``paper_sim`` at its start state (section 6), built like a run's."""
+def _paper_setup() -> tuple[Any, Any]:
+    """(World, StackBuilder) of ``paper_sim`` at its start state, built like a run's."""
     from scenarios.catalog import build_configs, get_scenario
     from scenarios.priorities import StackBuilder
     from scenarios.robot import RobotKinematics
     from scenarios.world import World
 
     wcfg, params, prio = build_configs(get_scenario("paper_sim"), 0)
-    world = World(wcfg, seed=0)
-    builder = StackBuilder(RobotKinematics(wcfg.variant), params, prio)
+    return World(wcfg, seed=0), StackBuilder(RobotKinematics(wcfg.variant), params, prio)
+
+
+def paper_stack(vehicle_tick: bool = True) -> Stack:
+    """The Stack of ``paper_sim`` at its start state (section 6), built like a run's."""
+    world, builder = _paper_setup()
     return builder.build(
         world.estimate(),
         dt=world.arm_dt,
@@ -73,15 +77,7 @@ def paper_stack(vehicle_tick: bool = True) -> Stack:
 
 def time_stack_build(n: int = 3000) -> dict[str, Any]:
     """Median and p99 [us] of building the paper Stack from the estimates of a paper run."""
-    from bench.registry import make_method
-    from scenarios.catalog import build_configs, get_scenario
-    from scenarios.priorities import StackBuilder
-    from scenarios.robot import RobotKinematics
-    from scenarios.world import World
-
-    wcfg, params, prio = build_configs(get_scenario("paper_sim"), 0)
-    world = World(wcfg, seed=0)
-    builder = StackBuilder(RobotKinematics(wcfg.variant), params, prio)
+    world, builder = _paper_setup()
     method = make_method("simetti")
     v_held = np.zeros(world.n_vehicle)
     times = np.empty(n)

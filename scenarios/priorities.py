@@ -38,7 +38,9 @@ import numpy as np
 
 from bench.contract import Level, Objective, Stack
 from scenarios.objectives import (
+    EQUALITY_OBJECTIVES,
     JOINT_LIMIT_NAMES,
+    SCALAR_OBJECTIVES,
     SIX_DOF_ONLY,
     ObjectiveComputer,
     ObjectiveError,
@@ -47,22 +49,7 @@ from scenarios.objectives import (
 from scenarios.robot import RobotKinematics
 from scenarios.state import Estimate
 
-LEVEL_NAMES: tuple[str, ...] = (
-    "joint_limits",
-    "horizontal_attitude",
-    "camera_distance",
-    "camera_height_lower",
-    "camera_height_upper",
-    "camera_centring",
-    "manipulability",
-    "elbow_angle",
-    "occlusion_l",
-    "occlusion_tau",
-    "occlusion_eta",
-    "ee_position",
-    "ee_attitude",
-    "vehicle_motion",
-)
+LEVEL_NAMES: tuple[str, ...] = ("joint_limits", *SCALAR_OBJECTIVES, *EQUALITY_OBJECTIVES)
 """Every level name a Priorities may use."""
 
 LEVEL_OBJECTIVES: dict[str, tuple[str, ...]] = {
