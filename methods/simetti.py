@@ -181,12 +181,50 @@ def check_columns(stack: Stack, levels: Sequence[Level]) -> str:
     return ""
 
 
+class PaperMethod(Method):
+    """Shared frame of the paper's methods: :class:`PaperParams`, back-end dispatch, and
+    numerical failures returned as ``Command.failure`` (never raised)."""
+
+    default_backend = "numba"
+    label = "paper method"
+    extra_params: tuple[str, ...] = ()
+    """Keyword parameters a subclass takes besides :class:`PaperParams` (for the error)."""
+
+    def __init__(self, **params: Any) -> None:
+        params.setdefault("backend", self.default_backend)
+        try:
+            self.params = PaperParams(**params)
+        except TypeError as exc:
+            valid = sorted([*self.extra_params, *PaperParams().as_dict()])
+            raise TypeError(f"method {self.name!r}: {exc}; valid parameters: {valid}") from None
+        self._keys: dict[str, str] = {}
+
+    def setup(self, stack: Stack) -> None:
+        """Compile (or load from numba's cache) the kernel with one call on ``stack``."""
+        self.solve(stack)
+
+    def solve(self, stack: Stack) -> Command:
+        """Command for this tick (see the subclass for the equations)."""
+        try:
+            if self.params.backend == "numpy":
+                return self._solve_numpy(stack)
+            return self._solve_numba(stack)
+        except Exception as exc:  # numerical failure must be a result, not an exception
+            return Command.failure(stack, f"{self.label}: {type(exc).__name__}: {exc}")
+
+    def _solve_numpy(self, stack: Stack) -> Command:
+        raise NotImplementedError
+
+    def _solve_numba(self, stack: Stack) -> Command:
+        raise NotImplementedError
+
+
 @register_method(
     "simetti",
     family="activation-function recursion",
     description="Simetti et al. 2014 regularized pseudo-inverse recursion, eqs. 25-44 (numba)",
 )
-class Simetti(Method):
+class Simetti(PaperMethod):
     """Activation-function task-priority recursion, eqs. (25)-(44).
 
     Args:
@@ -208,30 +246,7 @@ class Simetti(Method):
     ``Command.diagnostics`` holds ``"alpha/<objective name>"`` for every inequality.
     """
 
-    default_backend = "numba"
-
-    def __init__(self, **params: Any) -> None:
-        params.setdefault("backend", self.default_backend)
-        try:
-            self.params = PaperParams(**params)
-        except TypeError as exc:
-            raise TypeError(
-                f"method {self.name!r}: {exc}; valid parameters: {sorted(PaperParams().as_dict())}"
-            ) from None
-        self._keys: dict[str, str] = {}
-
-    def setup(self, stack: Stack) -> None:
-        """Compile (or load from numba's cache) the kernel with one call on ``stack``."""
-        self.solve(stack)
-
-    def solve(self, stack: Stack) -> Command:
-        """Command for this tick: y = rho_L of eq. (44)."""
-        try:
-            if self.params.backend == "numpy":
-                return self._solve_numpy(stack)
-            return self._solve_numba(stack)
-        except Exception as exc:  # numerical failure must be a result, not an exception
-            return Command.failure(stack, f"simetti: {type(exc).__name__}: {exc}")
+    label = "simetti"
 
     def _solve_numpy(self, stack: Stack) -> Command:
         p = self.params

@@ -42,7 +42,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from bench.contract import Array, Command, Method, Stack
+from bench.contract import Array, Command, Stack
 from bench.registry import register_method
 from methods._activation import (
     LevelTerms,
@@ -52,7 +52,7 @@ from methods._activation import (
     flatten_levels,
 )
 from methods._pinv import VEHICLE_FAIL, dp_kernel, regularized_pinv
-from methods.simetti import PaperParams, check_columns
+from methods.simetti import PaperMethod, PaperParams, check_columns
 
 ARM_VELOCITIES: tuple[str, ...] = ("measured", "computed")
 """Vehicle velocity fed to the arm law (eq. 49): the measured one (section 4.3, default) or
@@ -139,7 +139,7 @@ def compute_vehicle_velocity_numpy(
     family="DP coordinator",
     description="Simetti et al. 2014 arm-then-vehicle DP coordinator, eqs. 46-55, multi-rate",
 )
-class SimettiDP(Method):
+class SimettiDP(PaperMethod):
     """DP coordinator of section 4: arm law with v as parameter, then vehicle (eqs. 46-55).
 
     Args:
@@ -156,32 +156,12 @@ class SimettiDP(Method):
     """
 
     centralized = False
-    default_backend = "numba"
+    label = "simetti_dp"
+    extra_params = ("arm_velocity",)
 
     def __init__(self, arm_velocity: str = "measured", **params: Any) -> None:
         self.arm_velocity = check_choice("arm_velocity", arm_velocity, ARM_VELOCITIES)
-        params.setdefault("backend", self.default_backend)
-        try:
-            self.params = PaperParams(**params)
-        except TypeError as exc:
-            raise TypeError(
-                f"method {self.name!r}: {exc}; valid parameters: "
-                f"{sorted(['arm_velocity', *PaperParams().as_dict()])}"
-            ) from None
-        self._keys: dict[str, str] = {}
-
-    def setup(self, stack: Stack) -> None:
-        """Compile (or load from numba's cache) the kernel with calls on ``stack``."""
-        self.solve(stack)
-
-    def solve(self, stack: Stack) -> Command:
-        """Command for this tick (eqs. 49, 54, 55; sections 4.3-4.4)."""
-        try:
-            if self.params.backend == "numpy":
-                return self._solve_numpy(stack)
-            return self._solve_numba(stack)
-        except Exception as exc:  # numerical failure must be a result, not an exception
-            return Command.failure(stack, f"simetti_dp: {type(exc).__name__}: {exc}")
+        super().__init__(**params)
 
     def _solve_numpy(self, stack: Stack) -> Command:
         p = self.params
