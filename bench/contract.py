@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
+from operator import attrgetter
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -189,6 +191,10 @@ class Level:
         return all(o.is_inequality for o in self.objectives)
 
 
+_LEVEL_OBJECTIVES = attrgetter("objectives")
+_BASE = attrgetter("base")
+
+
 @dataclass(frozen=True, eq=False)
 class Stack:
     """Everything a method sees at one control tick.
@@ -249,12 +255,10 @@ class Stack:
         cached = self.__dict__.get("_all_levels")
         if cached is not None:
             return cached
-        seen: dict[int, Level] = {id(lv): lv for lv in self.levels}
-        for group in (self.arm_levels, self.vehicle_levels):
-            if group:
-                for lv in group:
-                    seen.setdefault(id(lv), lv)
-        out = tuple(seen.values())
+        # Levels and Objectives compare by identity (eq=False), so dict keys dedupe by id.
+        out = tuple(
+            dict.fromkeys(chain(self.levels, self.arm_levels or (), self.vehicle_levels or ()))
+        )
         object.__setattr__(self, "_all_levels", out)
         return out
 
@@ -263,13 +267,31 @@ class Stack:
         cached = self.__dict__.get("_objectives")
         if cached is not None:
             return cached
-        seen: dict[int, Objective] = {}
-        for lv in self.all_levels():
-            for o in lv.objectives:
-                seen.setdefault(id(o), o)
-        out = tuple(seen.values())
+        out = tuple(dict.fromkeys(chain.from_iterable(map(_LEVEL_OBJECTIVES, self.all_levels()))))
         object.__setattr__(self, "_objectives", out)
         return out
+
+    def _all_finite(self, vals: list[Array], jacs: list[Array]) -> bool:
+        """True when every value, Jacobian, v_measured and v_held entry is finite.
+
+        Fast path for builders that keep all values and Jacobians in one buffer (views of
+        one base array, as :class:`scenarios.priorities.StackBuilder` does): testing the
+        base tests every view. Otherwise, or when the base holds a non-finite number, one
+        test over the concatenated values and one over the concatenated Jacobians decide.
+        """
+        vs: list[Array] = [np.asarray(self.v_measured), np.asarray(self.v_held)]
+        if vals and len(set(map(id, map(_BASE, chain(vals, jacs))))) == 1:
+            base = vals[0].base
+            if (
+                isinstance(base, np.ndarray)
+                and base.dtype == np.float64
+                and np.isfinite(base).all()
+                and math.isfinite(sum(vs[0].tolist()) + sum(vs[1].tolist()))
+            ):
+                return True
+        return bool(
+            np.isfinite(np.concatenate(vals + vs)).all() and np.isfinite(np.concatenate(jacs)).all()
+        )
 
     def check(self) -> None:
         """Raise ContractError on a wrong shape, a NaN/inf entry or an inconsistent size."""
@@ -290,15 +312,16 @@ class Stack:
                 )
         n = self.n
         objs = self.objectives()
-        for o in objs:
-            if o.jacobian.shape[1] != n:
-                raise ContractError(
-                    f"objective {o.name!r}: jacobian has {o.jacobian.shape[1]} columns, "
-                    f"the stack has n = n_arm + n_vehicle = {n}"
-                )
-        parts = [o.value for o in objs] + [o.jacobian.ravel() for o in objs]
-        parts += [np.asarray(self.v_measured), np.asarray(self.v_held)]
-        if not np.isfinite(np.concatenate(parts)).all():
+        jacs = [o.jacobian for o in objs]
+        vals = [o.value for o in objs]
+        if {j.shape[1] for j in jacs} != {n}:
+            for o, j in zip(objs, jacs, strict=True):
+                if j.shape[1] != n:
+                    raise ContractError(
+                        f"objective {o.name!r}: jacobian has {j.shape[1]} columns, "
+                        f"the stack has n = n_arm + n_vehicle = {n}"
+                    )
+        if not self._all_finite(vals, jacs):
             bad = [
                 o.name
                 for o in objs

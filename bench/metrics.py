@@ -315,7 +315,7 @@ def compute_metrics(
     for c in _cols(trace, "diag/alpha/"):
         x = trace[c].to_numpy(dtype=float)
         if np.isfinite(x).any():
-            row[f"alpha_max/{c[len('diag/alpha/'):]}"] = float(np.nanmax(x))
+            row[f"alpha_max/{c[len('diag/alpha/') :]}"] = float(np.nanmax(x))
     row.update(jump_split(trace))
     half = trace[trace["time"] >= trace["time"].iloc[-1] / 2] if len(trace) else trace
     row["ee_pos_err_mean_2nd_half"] = float(half["ee_pos_err"].mean()) if len(half) else math.nan

@@ -2,7 +2,12 @@
 
 Times :meth:`scenarios.priorities.StackBuilder.build` (kinematics, every objective of the
 default orderings, Level and Stack construction including ``Stack.check``) over a few
-thousand Estimates along a smooth random trajectory, and prints the median and p99 [us].
+thousand perturbed paper start states, and prints the median and p99 [us] for each variant
+and each construction path: the default (compiled objectives, template reuse), the
+Python reference objectives, and the fully validating constructors. The target (issue:
+at most 100 us median) applies to the default path; ``python -m bench perf --sections
+stack`` measures the same build along a closed-loop paper run, where the world and the
+method run between builds.
 """
 
 from __future__ import annotations
@@ -57,14 +62,14 @@ def time_builds(builder: StackBuilder, estimates: list[Estimate]) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Print median and p99 build times for both variants and both construction paths."""
+    """Print median and p99 build times for both variants and every construction path."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("-n", type=int, default=3000, help="number of builds per case")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     for variant in ("4dof", "6dof"):
-        for fast in (True, False):
-            builder = StackBuilder(RobotKinematics(variant), fast=fast)
+        for backend, fast in (("compiled", True), ("python", True), ("python", False)):
+            builder = StackBuilder(RobotKinematics(variant), fast=fast, backend=backend)
             ests = [paper_start_estimate(0.01 * k, rng) for k in range(args.n)]
             time_builds(builder, ests[:200])  # warm-up
             t = time_builds(builder, ests)
@@ -77,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
             )
             rows = sum(lv.m for lv in stack.levels)
             print(
-                f"{variant} fast={fast!s:5}: {len(stack.levels)} levels, {rows} rows, "
+                f"{variant} {backend:8} fast={fast!s:5}: {len(stack.levels)} levels, {rows} rows, "
                 f"{len(stack.objectives())} objectives | build median {np.median(t):6.1f} us, "
                 f"p99 {np.percentile(t, 99):6.1f} us, max {t.max():7.1f} us (n={args.n})"
             )

@@ -51,6 +51,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from bench.contract import Objective
+from scenarios import _objective_kernel as _kernel
 from scenarios.robot import (
     MANIPULABILITY_REGULARIZATION,
     N_ARM,
@@ -79,6 +80,7 @@ SCALAR_OBJECTIVES: tuple[str, ...] = (
     "occlusion_eta",
 )
 """Scalar inequality objectives other than the joint limits."""
+assert SCALAR_OBJECTIVES == _kernel.SCALAR_ROWS  # row order of the compiled kernel
 
 EQUALITY_OBJECTIVES: tuple[str, ...] = ("ee_position", "ee_attitude", "vehicle_motion")
 """Zeroed vector equality objectives (eq. 43) and vehicle-motion minimization (eq. 45)."""
@@ -88,6 +90,8 @@ OBJECTIVE_NAMES: tuple[str, ...] = JOINT_LIMIT_NAMES + SCALAR_OBJECTIVES + EQUAL
 
 SIX_DOF_ONLY: frozenset[str] = frozenset({"horizontal_attitude"})
 """Objectives that need actuated roll and pitch (the 6-DOF vehicle)."""
+
+_FOUR_DOF_OBJECTIVES: tuple[str, ...] = tuple(x for x in OBJECTIVE_NAMES if x not in SIX_DOF_ONLY)
 
 
 class ObjectiveError(ValueError):
@@ -458,6 +462,9 @@ def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict
 
 _ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+BACKENDS: tuple[str, ...] = ("compiled", "python")
+"""Evaluation paths of :class:`ObjectiveComputer` (identical formulas)."""
+
 
 class ObjectiveComputer:
     """Computes the objectives of section 3.2 from an Estimate (one call per tick).
@@ -469,17 +476,30 @@ class ObjectiveComputer:
             from the validated template by setting only value and jacobian (about 2 us
             saved per objective; ``Stack.check`` still verifies shapes and finiteness).
             ``False`` runs the full Objective constructor every time (identical result).
+        backend: ``"compiled"`` (default) evaluates every objective in one compiled call
+            (:mod:`scenarios._objective_kernel`) writing into one buffer per tick, of which
+            the Objectives' values and Jacobians are views; ``"python"`` is the readable
+            reference path below (same formulas, same results to rounding, about 15 times
+            slower). See :data:`BACKENDS`.
 
     Raises:
-        ObjectiveError: joint bounds outside the robot's joint ranges.
+        ObjectiveError: joint bounds outside the robot's joint ranges, or an unknown backend.
     """
 
     def __init__(
-        self, robot: RobotKinematics, params: ObjectiveParams | None = None, *, fast: bool = True
+        self,
+        robot: RobotKinematics,
+        params: ObjectiveParams | None = None,
+        *,
+        fast: bool = True,
+        backend: str = "compiled",
     ) -> None:
+        if backend not in BACKENDS:
+            raise ObjectiveError(f"backend {backend!r} is not one of {list(BACKENDS)}")
         self.robot = robot
         self.params = p = params or ObjectiveParams()
         self.fast = fast
+        self.backend = backend
         self.joint_lower, self.joint_upper = p.joint_bounds(robot.q_lower, robot.q_upper)
         n, na = robot.n, robot.n_arm
         self.n = n
@@ -501,6 +521,22 @@ class ObjectiveComputer:
         self._c = tuple(float(x) for x in robot.camera_position)
         self._kc = tuple(float(x) for x in robot.camera_rotation[:, 2])
         self._base = tuple(float(x) for x in robot.arm_base_position)
+        # constants of the compiled kernel (layout in scenarios/_objective_kernel.py)
+        self._consts = np.array(
+            [
+                p.eps,
+                MANIPULABILITY_REGULARIZATION,
+                *self._c,
+                *self._kc,
+                *self._base,
+                *self._grasp_offset,
+                *np.asarray(self._grasp_rot, dtype=float).ravel(),
+            ]
+        )
+        assert self._consts.shape == (_kernel.N_CONSTS,)
+        nvals = _kernel.N_VALUES + robot.n_vehicle
+        self._split = (nvals, _kernel.N_JAC_ROWS + robot.n_vehicle, n)
+        self._nbuf = nvals + (_kernel.N_JAC_ROWS + robot.n_vehicle) * n
         self._templates: dict[str, dict[str, Any]] = {}
         self._plans: dict[frozenset[str], dict[str, Any]] = {}
         self._static: dict[str, tuple[str, float, float, float, str]] = {}
@@ -673,6 +709,88 @@ class ObjectiveComputer:
             ObjectiveError: an unknown name, or a 6-DOF-only objective on the 4-DOF vehicle.
         """
         plan = self._plan(names)
+        if self.backend == "compiled":
+            return self._compute_compiled(estimate, plan)
+        return self._compute_python(estimate, plan)
+
+    def _slots(self, plan: dict[str, Any]) -> tuple[tuple[Any, ...], ...]:
+        """Where the wanted objectives' values and Jacobians come from in the compiled path:
+        ``(names, value slice, jacobian row slice)`` (the two limits of a joint share one
+        entry), in the order of :meth:`compute`'s result (cached in the plan)."""
+        slots = plan.get("slots")
+        if slots is not None:
+            return slots
+        k = _kernel
+        out: list[tuple[Any, ...]] = []
+        for i, jnames in plan["joints"]:
+            if jnames:
+                r = k.JAC_JOINTS + i
+                out.append((jnames, slice(i, i + 1), slice(r, r + 1)))
+        for name in plan["scalar"]:
+            r = k.SCALAR_ROWS.index(name)
+            out.append(((name,), slice(k.VAL_SCALAR + r, k.VAL_SCALAR + r + 1), slice(r, r + 1)))
+        want = plan["want"]
+        if "ee_position" in want:
+            a, b = k.VAL_EE_POSITION, k.JAC_EE_POSITION
+            out.append((("ee_position",), slice(a, a + 3), slice(b, b + 3)))
+        if "ee_attitude" in want:
+            a, b = k.VAL_EE_ATTITUDE, k.JAC_EE_ATTITUDE
+            out.append((("ee_attitude",), slice(a, a + 3), slice(b, b + 3)))
+        if "vehicle_motion" in want:
+            nv = self.robot.n_vehicle
+            a, b = k.VAL_VEHICLE_MOTION, k.JAC_VEHICLE_MOTION
+            out.append((("vehicle_motion",), slice(a, a + nv), slice(b, b + nv)))
+        plan["slots"] = slots = tuple(out)
+        return slots
+
+    def _compute_compiled(self, estimate: Estimate, plan: dict[str, Any]) -> dict[str, Objective]:
+        """:meth:`compute` through :func:`scenarios._objective_kernel.objectives_kernel`."""
+        slots = plan.get("slots") or self._slots(plan)
+        robot = self.robot
+        robot.update(estimate.q, estimate.vehicle_quat)
+        model, data = robot.model, robot.data
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        mee = data.oMf[robot._fid_ee]
+        nvals, nrows, n = self._split
+        buf = np.empty(self._nbuf)  # every entry is written by the kernel
+        vals = buf[:nvals]
+        jac = buf[nvals:].reshape(nrows, n)
+        _kernel.objectives_kernel(
+            robot.q,
+            np.asarray(estimate.vehicle_quat, dtype=float),
+            pin.getFrameJacobian(model, data, robot._fid_ee, lwa),
+            pin.getFrameJacobian(model, data, robot._fid_elbow, lwa),
+            mee.translation,
+            mee.rotation,
+            data.oMf[robot._fid_elbow].translation,
+            np.asarray(estimate.object_position, dtype=float),
+            np.asarray(estimate.object_rotation, dtype=float),
+            self._consts,
+            self._dofs_idx,
+            vals,
+            jac,
+        )
+        out: dict[str, Objective] = {}
+        tpls = self._templates if self.fast else {}
+        new = object.__new__
+        for names, vsl, jsl in slots:
+            value = vals[vsl]
+            jacobian = jac[jsl]
+            for name in names:
+                tpl = tpls.get(name)
+                if tpl is None:
+                    out[name] = self._make(name, value, jacobian)
+                else:
+                    obj = new(Objective)
+                    d = obj.__dict__
+                    d.update(tpl)
+                    d["value"] = value
+                    d["jacobian"] = jacobian
+                    out[name] = obj
+        return out
+
+    def _compute_python(self, estimate: Estimate, plan: dict[str, Any]) -> dict[str, Objective]:
+        """:meth:`compute` in plain Python and numpy (the readable reference)."""
         want = plan["want"]
         robot = self.robot
         robot.update(estimate.q, estimate.vehicle_quat)
@@ -894,7 +1012,7 @@ class ObjectiveComputer:
         """Objective names available for this robot's variant."""
         if self.robot.variant == "6dof":
             return OBJECTIVE_NAMES
-        return tuple(x for x in OBJECTIVE_NAMES if x not in SIX_DOF_ONLY)
+        return _FOUR_DOF_OBJECTIVES
 
     def params_dict(self) -> dict[str, Any]:
         """The parameters as a plain dict (for result sidecars)."""

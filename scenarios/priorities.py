@@ -238,10 +238,13 @@ class StackBuilder:
         fast: reuse the validated static part of each Objective and Level after the first
             build (see :class:`~scenarios.objectives.ObjectiveComputer`); the Stack is still
             validated (shapes, finiteness) on every build.
+        backend: how the objectives are evaluated, ``"compiled"`` (default, one compiled
+            call per tick writing every value and Jacobian into one buffer) or ``"python"``
+            (the readable reference); see :data:`scenarios.objectives.BACKENDS`.
 
     Raises:
         PriorityError: a level the variant cannot provide (horizontal attitude on 4-DOF).
-        ObjectiveError: joint bounds outside the robot's joint ranges.
+        ObjectiveError: joint bounds outside the robot's joint ranges, or an unknown backend.
     """
 
     def __init__(
@@ -251,6 +254,7 @@ class StackBuilder:
         priorities: Priorities | Mapping[str, Any] | Sequence[str] | None = None,
         *,
         fast: bool = True,
+        backend: str = "compiled",
     ) -> None:
         self.robot = robot
         self.params = params or ObjectiveParams()
@@ -263,7 +267,7 @@ class StackBuilder:
                     f"the robot is {robot.variant}. Valid levels for {robot.variant}: "
                     f"{[x for x in LEVEL_NAMES if x not in SIX_DOF_ONLY]}"
                 )
-        self.computer = ObjectiveComputer(robot, self.params, fast=fast)
+        self.computer = ObjectiveComputer(robot, self.params, fast=fast, backend=backend)
         self.fast = fast
         self._levels = self.priorities.level_names()
         self._objectives = frozenset(self.priorities.objective_names())
@@ -275,25 +279,29 @@ class StackBuilder:
         """All objectives the orderings use, ``{name: Objective}``."""
         return self.computer.compute(estimate, self._objectives)
 
-    def _level(self, name: str, objs: tuple[Objective, ...]) -> Level:
-        tpl = self._level_templates.get(name) if self.fast else None
-        if tpl is None:
-            lv = Level(name, objs)
-            if self.fast:
-                self._level_templates[name] = {"name": name}
-            return lv
-        lv = object.__new__(Level)
-        d = lv.__dict__
-        d["name"] = name
-        d["objectives"] = objs
-        return lv
-
     def build_levels(self, estimate: Estimate) -> dict[str, Level]:
-        """``{level name: Level}`` for every level of the orderings."""
+        """``{level name: Level}`` for every level of the orderings.
+
+        The first build of each level runs the validating Level constructor; later ones
+        (``fast``) set the two fields of a new Level directly.
+        """
         objs = self.build_objectives(estimate)
         get = objs.__getitem__
-        make = self._level
-        return {name: make(name, tuple(map(get, members))) for name, members in self._members}
+        out: dict[str, Level] = {}
+        if not (self.fast and self._level_templates):
+            for name, members in self._members:
+                out[name] = Level(name, tuple(map(get, members)))
+            if self.fast:
+                self._level_templates = {name: {"name": name} for name, _ in self._members}
+            return out
+        new = object.__new__
+        for name, members in self._members:
+            lv = new(Level)
+            d = lv.__dict__
+            d["name"] = name
+            d["objectives"] = tuple(map(get, members))
+            out[name] = lv
+        return out
 
     def build(
         self,

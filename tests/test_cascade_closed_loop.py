@@ -5,8 +5,9 @@ runs (proxsuite: primal infeasible at step 29; OSQP: maximum iterations at step 
 frozen sets where the last level's y meets every row. The stacks of such a run are
 recorded here by a small wrapper method and replayed (they include the tick t = 0.29 s on
 which the former proxsuite minimum-norm step reported primal infeasibility); synthetic
-frozen sets of the same kind (equalities leaving one or two free directions, inequality rows active at rounding
-level or constant on the affine set) check the reduced minimum-norm step directly.
+frozen sets of the same kind (equalities leaving one or two free directions, inequality
+rows active at rounding level or constant on the affine set) check the reduced minimum-norm
+step directly.
 """
 
 from __future__ import annotations

@@ -61,3 +61,38 @@ def test_command_check_turns_nan_into_failure():
     st = random_stack(np.random.default_rng(1), [LevelSpec(rows=2)])
     cmd = Command(qdot=np.full(7, np.nan), v=np.zeros(4)).check(st)
     assert not cmd.ok and "non-finite" in cmd.reason
+
+
+def _shared_buffer_stack(buf: np.ndarray, **kw) -> Stack:
+    """Two objectives whose values and Jacobians are views of one buffer (the layout of
+    the Stack builder): buf[0:2] values, buf[2:24] two (1, 11) Jacobian rows."""
+    jac = buf[2:24].reshape(2, 11)
+    a = Objective("a", "lower", buf[0:1], jac[0:1], 0.0, 0.1)
+    b = Objective("b", "upper", buf[1:2], jac[1:2], 1.0, 0.1)
+    assert a.value.base is buf and b.jacobian.base is buf
+    return Stack(levels=(Level("A", (a,)), Level("B", (b,))), n_arm=7, n_vehicle=4, dt=0.01, **kw)
+
+
+@pytest.mark.parametrize("where", [0, 1, 2, 23])
+def test_stack_check_on_a_shared_buffer_finds_a_nan_and_names_its_objective(where: int):
+    buf = np.ones(30)
+    _shared_buffer_stack(buf)  # finite: accepted
+    buf[where] = np.nan
+    with pytest.raises(
+        ContractError, match="non-finite entries in a" if where in (0, 2) else "in b"
+    ):
+        _shared_buffer_stack(buf)
+
+
+def test_stack_check_ignores_non_finite_entries_outside_every_view():
+    buf = np.ones(30)
+    buf[24:] = np.inf  # storage no objective uses
+    st = _shared_buffer_stack(buf)
+    assert st.objectives()[0].name == "a"
+
+
+def test_stack_check_on_a_shared_buffer_still_checks_the_vehicle_velocities():
+    with pytest.raises(ContractError, match="v_measured / v_held"):
+        _shared_buffer_stack(np.ones(30), v_held=np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ContractError, match="v_measured / v_held"):
+        _shared_buffer_stack(np.ones(30), v_measured=np.full(4, np.inf))

@@ -9,7 +9,9 @@ import pinocchio as pin
 import pytest
 
 from bench.contract import Objective
+from scenarios._objective_kernel import jlog3, log3
 from scenarios.objectives import (
+    BACKENDS,
     OBJECTIVE_NAMES,
     ObjectiveComputer,
     ObjectiveError,
@@ -23,9 +25,10 @@ ALL_4DOF = tuple(x for x in OBJECTIVE_NAMES if x != "horizontal_attitude")
 PAPER_Q = np.array([0.0, 1.26, 0.0, -1.25, 0.0, 0.09, 0.0])
 
 
-@pytest.fixture(scope="module")
-def computers() -> dict[str, ObjectiveComputer]:
-    return {v: ObjectiveComputer(RobotKinematics(v)) for v in VARIANTS}
+@pytest.fixture(scope="module", params=BACKENDS)
+def computers(request) -> dict[str, ObjectiveComputer]:
+    """One computer per variant, for each evaluation backend (compiled and python)."""
+    return {v: ObjectiveComputer(RobotKinematics(v), backend=request.param) for v in VARIANTS}
 
 
 def _quat_wxyz(rot: np.ndarray) -> np.ndarray:
@@ -284,3 +287,101 @@ def test_defaults_table_covers_every_objective_family() -> None:
     for r in table:
         assert set(r) == {"name", "paper", "kind", "bound", "band", "gain", "unit", "source"}
         assert r["source"].startswith(("paper", "ours"))
+
+
+def _degenerate_cases(kin: RobotKinematics) -> list[Estimate]:
+    return [
+        _estimate(np.zeros(7), np.eye(3), kin.camera_position, np.eye(3)),
+        _estimate(
+            [0.0, math.atan2(0.1455, 0.4315), 0, -1.0, 0, 0.5, 0],
+            np.eye(3),
+            [1.0, 0.0, 1.5],
+            np.eye(3),
+        ),
+        _estimate(
+            PAPER_Q,
+            pin.exp3(np.array([np.pi, 0, 0])),
+            [1.0, 0.0, 1.5],
+            pin.exp3(np.array([0.0, np.pi, 0.0])),
+        ),
+    ]
+
+
+@pytest.mark.parametrize("variant", ["4dof", "6dof"])
+def test_compiled_backend_equals_the_python_reference(variant: str) -> None:
+    """The compiled kernel and the readable Python path give the same objectives (names,
+    order, static fields) and the same values and Jacobians to rounding, over random,
+    near-limit, near-singular and degenerate states and attitude errors up to near pi."""
+    fast = ObjectiveComputer(RobotKinematics(variant))
+    ref = ObjectiveComputer(RobotKinematics(variant), backend="python")
+    assert fast.backend == "compiled"
+    kin = fast.robot
+    rng = np.random.default_rng(21)
+    cases = [_random_estimate(rng, kin, k) for k in ["random", "near_limit", "near_singular"] * 20]
+    for _ in range(20):  # attitude errors anywhere in (0, pi), object anywhere
+        e = _random_estimate(rng, kin, "random")
+        axis = rng.normal(size=3)
+        angle = rng.uniform(2.6, np.pi - 1e-3)
+        orot = pin.exp3(axis / np.linalg.norm(axis) * angle) @ kin.site_rotation("ee")
+        cases.append(_estimate(e.q, np.eye(3), rng.uniform(-2, 2, 3), orot))
+    cases += _degenerate_cases(kin)
+    for est in cases:
+        a, b = fast.compute(est), ref.compute(est)
+        assert list(a) == list(b)
+        for k in a:
+            for f in ("name", "kind", "bound", "band", "gain", "unit"):
+                assert getattr(a[k], f) == getattr(b[k], f)
+            assert a[k].value.shape == b[k].value.shape
+            assert a[k].jacobian.shape == b[k].jacobian.shape
+            np.testing.assert_allclose(a[k].value, b[k].value, rtol=0, atol=1e-10, err_msg=k)
+            np.testing.assert_allclose(a[k].jacobian, b[k].jacobian, rtol=0, atol=1e-9, err_msg=k)
+
+
+def test_compiled_objectives_of_a_tick_share_one_buffer() -> None:
+    """Every value and Jacobian handed out by the compiled path is a view of one array per
+    tick (what lets Stack.check test them at once), and two ticks never share it."""
+    comp = ObjectiveComputer(RobotKinematics("4dof"))
+    est = _estimate(PAPER_Q, np.eye(3), [0.35, 1.0, 1.75], np.eye(3))
+    a = comp.compute(est)
+    bases = {id(x.base) for o in a.values() for x in (o.value, o.jacobian)}
+    assert len(bases) == 1 and all(o.value.base is not None for o in a.values())
+    b = comp.compute(est)
+    assert a["manipulability"].value.base is not b["manipulability"].value.base
+    np.testing.assert_array_equal(a["manipulability"].value, b["manipulability"].value)
+
+
+def test_log3_and_jlog3_match_pinocchio() -> None:
+    """The kernel's SO(3) logarithm and its inverse right Jacobian, from tiny angles (series
+    branch) to near pi. log3 equals pinocchio's; Jlog3 inverts pinocchio's Jexp3 everywhere
+    and equals pinocchio's Jlog3 where that one is accurate (pinocchio 4.1 loses about 1e-9
+    between 1e-4 and 1e-2 rad, checked here against the Taylor series). At exactly pi the
+    axis sign is free, so only the angle is compared."""
+    rng = np.random.default_rng(3)
+    angles = [0.0, 1e-12, 1e-9, 1e-6, 0.5e-4, 2e-4, 1e-3, 0.1, 1.0, 2.0, 3.0]
+    angles += [np.pi - 1e-2, np.pi - 1e-4, *rng.uniform(0, np.pi, 50)]
+    out = np.empty(3)
+    jl = np.empty((3, 3))
+    for ang in angles:
+        axis = rng.normal(size=3)
+        r = pin.exp3(axis / np.linalg.norm(axis) * ang)
+        a = log3(r, out)
+        np.testing.assert_allclose(out, pin.log3(r), rtol=0, atol=1e-8 if ang > 3.1 else 1e-12)
+        assert a == pytest.approx(np.linalg.norm(out), abs=1e-15)
+        jlog3(out, a, jl)
+        np.testing.assert_allclose(jl @ pin.Jexp3(out), np.eye(3), rtol=0, atol=1e-12)
+        if 1e-2 <= ang <= np.pi - 1e-2:
+            # near pi both logs lose digits (conditioning of the axis), so the Jacobians too
+            tol = 1e-12 if ang < 3.0 else 1e-9
+            np.testing.assert_allclose(jl, pin.Jlog3(r), rtol=0, atol=tol)
+        if ang < 1e-2:  # beta I + alpha t t^T + [t]x / 2 with the series of beta and alpha
+            a2 = a * a
+            ref = (1 - a2 / 12 - a2 * a2 / 720) * np.eye(3)
+            ref += (1 / 12 + a2 / 720) * np.outer(out, out) + 0.5 * pin.skew(out)
+            np.testing.assert_allclose(jl, ref, rtol=0, atol=1e-14)
+    a = log3(pin.exp3(np.array([0.0, np.pi, 0.0])), out)
+    assert a == pytest.approx(np.pi) and abs(out[1]) == pytest.approx(np.pi)
+
+
+def test_unknown_backend_is_rejected_with_the_valid_ones() -> None:
+    with pytest.raises(ObjectiveError, match=r"compiled.*python"):
+        ObjectiveComputer(RobotKinematics("4dof"), backend="numba")
