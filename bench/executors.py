@@ -44,6 +44,46 @@ def single_thread_env() -> None:
         pass
 
 
+_PREWARMED: list[float] = []
+
+
+def prewarm() -> float | None:
+    """Load the compiled objective kernel into this process once, before runs are forked.
+
+    Every run builds its Stacks through :mod:`scenarios._objective_kernel`; loading that
+    kernel from numba's on-disk cache takes about 0.3 s, which every forked child would
+    otherwise pay again. Loaded here, the children inherit it. Returns the seconds it took
+    on the first call (None afterwards, or when it failed: a run that needs the kernel then
+    reports the error itself, so the sweep is unaffected).
+    """
+    if _PREWARMED:
+        return None
+    t0 = time.perf_counter()
+    try:
+        import numpy as np
+
+        from scenarios.objectives import ObjectiveComputer
+        from scenarios.robot import RobotKinematics
+        from scenarios.state import Estimate
+
+        ObjectiveComputer(RobotKinematics("4dof")).compute(
+            Estimate(
+                time=0.0,
+                q=np.zeros(7),
+                vehicle_position=np.zeros(3),
+                vehicle_quat=np.array([1.0, 0.0, 0.0, 0.0]),
+                v=np.zeros(6),
+                object_position=np.array([0.5, 0.0, 1.5]),
+                object_rotation=np.eye(3),
+            )
+        )
+    except Exception:
+        _PREWARMED.append(float("nan"))
+        return None
+    _PREWARMED.append(time.perf_counter() - t0)
+    return _PREWARMED[0]
+
+
 def failed_row(spec: RunSpec, status: str, reason: str) -> dict[str, Any]:
     """A results row for a run that produced no row of its own."""
     return {
@@ -151,6 +191,8 @@ class LocalExecutor:
     def map(self, specs: Iterable[RunSpec]) -> Iterator[tuple[RunSpec, Outcome]]:
         """Yield (spec, outcome) as runs finish."""
         specs = list(specs)
+        if specs:
+            prewarm()
         ncpu = os.cpu_count() or 1
         cores: queue.Queue[int] = queue.Queue()
         for i in range(self.workers):
@@ -182,6 +224,7 @@ class LocalExecutor:
 
 def _dask_task(spec: RunSpec) -> Outcome:
     single_thread_env()
+    prewarm()  # once per Dask worker process
     return run_isolated(spec, None)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -183,3 +184,16 @@ def test_dask_executor_gives_the_same_table_as_the_local_one(tmp_path):
         "ticks",
     ]
     pd.testing.assert_frame_equal(a[keep], b[keep])
+
+
+def test_prewarm_loads_the_objective_kernel_once_for_the_forked_runs() -> None:
+    """The executors load the compiled objective kernel in the parent before forking runs
+    (children inherit it instead of each loading it from numba's cache)."""
+    from bench import executors
+    from scenarios._objective_kernel import objectives_kernel
+
+    first = executors.prewarm()
+    assert objectives_kernel.signatures  # compiled or loaded in this process
+    assert executors._PREWARMED and math.isfinite(executors._PREWARMED[0])
+    assert first is None or first >= 0.0
+    assert executors.prewarm() is None  # once per process
