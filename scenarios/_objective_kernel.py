@@ -50,7 +50,7 @@ SCALAR_ROWS: tuple[str, ...] = (
     "occlusion_tau",
     "occlusion_eta",
 )
-"""Row order of the scalar objectives (same as ``objectives.SCALAR_OBJECTIVES``)."""
+"""Row order of the scalar objectives (re-exported as ``objectives.SCALAR_OBJECTIVES``)."""
 
 N_VALUES = 23
 """Length of ``vals`` without the vehicle-motion part."""

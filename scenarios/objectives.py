@@ -67,20 +67,10 @@ JOINT_LIMIT_NAMES: tuple[str, ...] = tuple(
 )
 """The 14 joint-limit objectives, in row order of the ``joint_limits`` level."""
 
-SCALAR_OBJECTIVES: tuple[str, ...] = (
-    "horizontal_attitude",
-    "camera_distance",
-    "camera_height_lower",
-    "camera_height_upper",
-    "camera_centring",
-    "manipulability",
-    "elbow_angle",
-    "occlusion_l",
-    "occlusion_tau",
-    "occlusion_eta",
-)
-"""Scalar inequality objectives other than the joint limits."""
-assert SCALAR_OBJECTIVES == _kernel.SCALAR_ROWS  # row order of the compiled kernel
+SCALAR_OBJECTIVES: tuple[str, ...] = _kernel.SCALAR_ROWS
+"""Scalar inequality objectives other than the joint limits (in the compiled kernel's row
+order): horizontal_attitude, camera_distance, camera_height_lower, camera_height_upper,
+camera_centring, manipulability, elbow_angle, occlusion_l, occlusion_tau, occlusion_eta."""
 
 EQUALITY_OBJECTIVES: tuple[str, ...] = ("ee_position", "ee_attitude", "vehicle_motion")
 """Zeroed vector equality objectives (eq. 43) and vehicle-motion minimization (eq. 45)."""
@@ -727,7 +717,7 @@ class ObjectiveComputer:
                 r = k.JAC_JOINTS + i
                 out.append((jnames, slice(i, i + 1), slice(r, r + 1)))
         for name in plan["scalar"]:
-            r = k.SCALAR_ROWS.index(name)
+            r = SCALAR_OBJECTIVES.index(name)
             out.append(((name,), slice(k.VAL_SCALAR + r, k.VAL_SCALAR + r + 1), slice(r, r + 1)))
         want = plan["want"]
         if "ee_position" in want:
@@ -804,22 +794,9 @@ class ObjectiveComputer:
         # ---- joint limits, eq. (1): sigma = q_i, d sigma/dt = qdot_i
         qv = robot.q
         rows = self._joint_rows
-        tpls = self._templates
-        new = object.__new__
         for i, jnames in plan["joints"]:
-            val = qv[i : i + 1]
-            jac = rows[i : i + 1]
             for name in jnames:
-                tpl = tpls.get(name) if self.fast else None
-                if tpl is None:
-                    out[name] = make(name, val, jac)
-                else:  # fast path of _make, inlined (14 rows per tick)
-                    obj = new(Objective)
-                    d = obj.__dict__
-                    d.update(tpl)
-                    d["value"] = val
-                    d["jacobian"] = jac
-                    out[name] = obj
+                out[name] = make(name, qv[i : i + 1], rows[i : i + 1])
 
         if plan["ee"]:
             ja = pin.getFrameJacobian(model, data, robot._fid_ee, lwa)[:, 6:]

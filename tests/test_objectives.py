@@ -184,21 +184,18 @@ def test_ee_at_the_grasp_target_gives_zero_errors(computers) -> None:
     np.testing.assert_array_equal(o["vehicle_motion"].jacobian[:, :7], 0.0)
 
 
-def test_degenerate_geometry_is_finite(computers) -> None:
-    comp = computers["6dof"]
-    kin = comp.robot
-    names = comp.available()
-    cases = [
-        # object exactly at the camera; stretched, singular arm
+def _degenerate_cases(kin: RobotKinematics) -> list[Estimate]:
+    """Object exactly at the camera with the stretched, singular arm; elbow right above the
+    arm base (projected vector of zero length); attitude error of exactly pi with the
+    vehicle upside down."""
+    return [
         _estimate(np.zeros(7), np.eye(3), kin.camera_position, np.eye(3)),
-        # elbow right above the arm base (projected vector of zero length)
         _estimate(
             [0.0, math.atan2(0.1455, 0.4315), 0, -1.0, 0, 0.5, 0],
             np.eye(3),
             [1.0, 0.0, 1.5],
             np.eye(3),
         ),
-        # attitude error of exactly pi, vehicle upside down
         _estimate(
             PAPER_Q,
             pin.exp3(np.array([np.pi, 0, 0])),
@@ -206,6 +203,12 @@ def test_degenerate_geometry_is_finite(computers) -> None:
             pin.exp3(np.array([0.0, np.pi, 0.0])),
         ),
     ]
+
+
+def test_degenerate_geometry_is_finite(computers) -> None:
+    comp = computers["6dof"]
+    names = comp.available()
+    cases = _degenerate_cases(comp.robot)
     for est in cases:
         for name, o in comp.compute(est, names).items():
             assert np.isfinite(o.value).all() and np.isfinite(o.jacobian).all(), name
@@ -287,24 +290,6 @@ def test_defaults_table_covers_every_objective_family() -> None:
     for r in table:
         assert set(r) == {"name", "paper", "kind", "bound", "band", "gain", "unit", "source"}
         assert r["source"].startswith(("paper", "ours"))
-
-
-def _degenerate_cases(kin: RobotKinematics) -> list[Estimate]:
-    return [
-        _estimate(np.zeros(7), np.eye(3), kin.camera_position, np.eye(3)),
-        _estimate(
-            [0.0, math.atan2(0.1455, 0.4315), 0, -1.0, 0, 0.5, 0],
-            np.eye(3),
-            [1.0, 0.0, 1.5],
-            np.eye(3),
-        ),
-        _estimate(
-            PAPER_Q,
-            pin.exp3(np.array([np.pi, 0, 0])),
-            [1.0, 0.0, 1.5],
-            pin.exp3(np.array([0.0, np.pi, 0.0])),
-        ),
-    ]
 
 
 @pytest.mark.parametrize("variant", ["4dof", "6dof"])
