@@ -17,6 +17,7 @@ trust what they receive.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -421,10 +422,25 @@ class Method:
 
     def __init__(self, **params: Any) -> None:
         if params:
+            valid = self.parameter_names()
+            what = f"valid parameters: {list(valid)}" if valid else "it takes no parameters"
             raise TypeError(
-                f"method {self.name or type(self).__name__!r} takes no parameters; "
-                f"got {sorted(params)}"
+                f"method {self.name or type(self).__name__!r}: unknown parameters "
+                f"{sorted(params)}; {what}"
             )
+
+    @classmethod
+    def parameter_names(cls) -> tuple[str, ...]:
+        """Keyword parameters of the method's ``__init__`` (over its class hierarchy)."""
+        names: dict[str, None] = {}
+        for klass in cls.__mro__:
+            init = klass.__dict__.get("__init__")
+            if init is None or klass is Method or klass is object:
+                continue
+            for p in inspect.signature(init).parameters.values():
+                if p.name != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD):
+                    names.setdefault(p.name, None)
+        return tuple(names)
 
     def setup(self, stack: Stack) -> None:
         """Prepare for a run (untimed): allocate, build solver objects, compile.

@@ -8,7 +8,8 @@ Layout of a results folder::
       traces/<run_id>.parquet (not committed for results/: tens of MB)
       results.csv           the long table, one row per (suite, scenario, method, seed)
       results.parquet
-      meta.json             machine, CPU, package versions, commit (+ dirty flag), settings
+      meta.json             machine, CPU, package versions, commit (+ dirty flag: uncommitted
+                            changes outside this folder), settings
       report.md, figures/   written by bench.report
 
 Every per-run file is written to a temporary name and renamed, so an interrupted sweep
@@ -238,8 +239,34 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def machine_info() -> dict[str, Any]:
-    """Machine, CPU, package versions, commit with dirty flag."""
+def changed_paths(status: str, top: str) -> list[Path]:
+    """Absolute paths of the entries of ``git status --porcelain`` output (renames: the new
+    name), relative to the work tree ``top``."""
+    out = []
+    for line in status.splitlines():
+        if len(line) > 3:
+            name = line[3:].split(" -> ")[-1].strip().strip('"')
+            out.append((Path(top) / name).resolve())
+    return out
+
+
+def is_dirty(status: str, top: str, exclude: Path | None = None) -> bool:
+    """True when a tracked file has uncommitted changes, not counting files inside
+    ``exclude`` (the results folder being written, whose own files a sweep changes)."""
+    paths = changed_paths(status, top)
+    if exclude is None:
+        return bool(paths)
+    ex = Path(exclude).resolve()
+    return any(not p.is_relative_to(ex) for p in paths)
+
+
+def machine_info(exclude: Path | None = None) -> dict[str, Any]:
+    """Machine, CPU, package versions, commit with dirty flag.
+
+    Args:
+        exclude: a folder whose changes do not make the tree dirty (the results folder the
+            sweep writes, e.g. the committed ``results/``).
+    """
     versions: dict[str, str | None] = {}
     for p in PACKAGES:
         try:
@@ -247,6 +274,7 @@ def machine_info() -> dict[str, Any]:
         except importlib.metadata.PackageNotFoundError:
             versions[p] = None
     status = _git("status", "--porcelain", "--untracked-files=no")
+    top = _git("rev-parse", "--show-toplevel")
     return {
         "hostname_hash": hashlib.sha256(platform.node().encode()).hexdigest()[:8],
         "platform": platform.platform(),
@@ -255,7 +283,7 @@ def machine_info() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "packages": versions,
         "commit": _git("rev-parse", "HEAD"),
-        "dirty": bool(status),
+        "dirty": is_dirty(status, top, exclude) if top else bool(status),
         "threads": {
             k: os.environ.get(k)
             for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -265,7 +293,7 @@ def machine_info() -> dict[str, Any]:
 
 def write_meta(root: Path, sweep: Mapping[str, Any], extra: Mapping[str, Any]) -> None:
     """Write the sidecar ``meta.json``."""
-    write_json(root / "meta.json", {"machine": machine_info(), "sweep": dict(sweep), **extra})
+    write_json(root / "meta.json", {"machine": machine_info(root), "sweep": dict(sweep), **extra})
 
 
 def run_ids(rows: Iterable[Mapping[str, Any]]) -> list[str]:

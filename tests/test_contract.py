@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bench.contract import Command, ContractError, Level, Objective, Stack
+from bench.contract import Command, ContractError, Level, Method, Objective, Stack
 from bench.testing import LevelSpec, paper_like_specs, random_stack
 
 
@@ -96,3 +96,16 @@ def test_stack_check_on_a_shared_buffer_still_checks_the_vehicle_velocities():
         _shared_buffer_stack(np.ones(30), v_held=np.array([0.0, np.nan, 0.0, 0.0]))
     with pytest.raises(ContractError, match="v_measured / v_held"):
         _shared_buffer_stack(np.ones(30), v_measured=np.full(4, np.inf))
+
+
+def test_an_unknown_method_parameter_names_the_valid_ones():
+    from bench.registry import make_method
+
+    with pytest.raises(TypeError, match=r"unknown parameters \['backend'\].*'solver'"):
+        make_method("weighted_qp", backend="proxsuite")
+
+    class Bare(Method):
+        pass
+
+    with pytest.raises(TypeError, match="takes no parameters"):
+        Bare(gain=1.0)

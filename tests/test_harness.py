@@ -197,3 +197,15 @@ def test_prewarm_loads_the_objective_kernel_once_for_the_forked_runs() -> None:
     assert executors._PREWARMED and math.isfinite(executors._PREWARMED[0])
     assert first is None or first >= 0.0
     assert executors.prewarm() is None  # once per process
+
+
+def test_dirty_flag_ignores_the_results_folder_being_written(tmp_path: Path) -> None:
+    from bench.results import changed_paths, is_dirty
+
+    top = str(tmp_path)
+    status = " M results/report.md\n M results/runs/a.json\nR  old.py -> results/new.json"
+    assert [p.name for p in changed_paths(status, top)] == ["report.md", "a.json", "new.json"]
+    assert is_dirty(status, top)
+    assert not is_dirty(status, top, exclude=tmp_path / "results")
+    assert is_dirty(status + "\n M bench/runner.py", top, exclude=tmp_path / "results")
+    assert not is_dirty("", top)
