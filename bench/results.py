@@ -244,8 +244,9 @@ def changed_paths(status: str, top: str) -> list[Path]:
     name), relative to the work tree ``top``."""
     out = []
     for line in status.splitlines():
-        if len(line) > 3:
-            name = line[3:].split(" -> ")[-1].strip().strip('"')
+        parts = line.strip().split(maxsplit=1)  # "XY path"; the first line may be stripped
+        if len(parts) == 2:
+            name = parts[1].split(" -> ")[-1].strip().strip('"')
             out.append((Path(top) / name).resolve())
     return out
 

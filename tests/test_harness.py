@@ -203,7 +203,8 @@ def test_dirty_flag_ignores_the_results_folder_being_written(tmp_path: Path) -> 
     from bench.results import changed_paths, is_dirty
 
     top = str(tmp_path)
-    status = " M results/report.md\n M results/runs/a.json\nR  old.py -> results/new.json"
+    # as _git returns it: stripped, so the first line lost its leading blank
+    status = "M results/report.md\n M results/runs/a.json\nR  old.py -> results/new.json"
     assert [p.name for p in changed_paths(status, top)] == ["report.md", "a.json", "new.json"]
     assert is_dirty(status, top)
     assert not is_dirty(status, top, exclude=tmp_path / "results")
