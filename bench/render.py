@@ -281,6 +281,7 @@ def render_video(
     seed: int = 0,
     method_params: Mapping[str, Any] | None = None,
     progress: bool = True,
+    shadows: bool = True,
 ) -> dict[str, Any]:
     """Run (scenario, method, seed) closed loop and write its video.
 
@@ -295,6 +296,8 @@ def render_video(
         seed: run seed.
         method_params: keyword parameters of the method.
         progress: show a progress bar on stderr.
+        shadows: draw shadows (False renders about 2.3 times faster; see
+            :meth:`scenarios.world.World.render`).
 
     Returns:
         ``out``, ``frames``, ``fps``, ``width``, ``height``, ``status`` (of the run),
@@ -344,8 +347,8 @@ def render_video(
             return
         t0 = time.perf_counter()
         try:
-            main = world.render(OVERVIEW_CAMERA, width, height)
-            inset = world.render(VEHICLE_CAMERA, inset_w, inset_h)
+            main = world.render(OVERVIEW_CAMERA, width, height, shadows=shadows)
+            inset = world.render(VEHICLE_CAMERA, inset_w, inset_h, shadows=shadows)
         except Exception as exc:
             if state["frames"] == 0:
                 raise gl_error(backend, exc) from exc
@@ -397,6 +400,7 @@ def render_video(
         "render_s": float(state["render_s"]),
         "frames_per_wall_s": state["frames"] / max(wall, 1e-9),
         "gl_backend": backend,
+        "shadows": bool(shadows),
     }
 
 

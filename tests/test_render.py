@@ -112,3 +112,21 @@ def test_activation_bars_merge_joint_limits_and_the_overlay_changes_the_frame():
     assert frame.shape == base.shape and frame.dtype == np.uint8
     assert (frame[2:42, 160 - 52 - 2 : 160 - 2] == 128).mean() > 0.5  # inset top-right
     assert frame[60:, :80].any()  # bars bottom-left
+
+
+def test_no_shadows_renders_a_different_frame_of_the_same_run(tmp_path):
+    _need_gl()
+    from PIL import Image
+
+    frames = []
+    for extra in ((), ("--no-shadows",), ()):
+        out = tmp_path / f"run{len(frames)}.gif"
+        res = _render(
+            out, "--duration", "0.2", "--fps", "10", "--width", "160", "--height", "120", *extra
+        )
+        assert res.returncode == 0, res.stderr[-3000:]
+        with Image.open(out) as img:
+            frames.append(np.asarray(img.convert("RGB"), dtype=int))
+    assert frames[0].shape == frames[1].shape == (120, 160, 3)
+    np.testing.assert_array_equal(frames[0], frames[2])  # same options, same frame
+    assert np.abs(frames[0] - frames[1]).mean() > 0.1  # so this difference is the shadows'
