@@ -69,6 +69,10 @@ class Objective:
             equalities.
         gain: gamma of the reference rate (eq. 16, 18) [1/s], >= 0.
         unit: unit of ``value`` (for reports), e.g. ``"rad"``, ``"m"``, ``"1"``.
+
+    ``value`` and ``jacobian`` are read-only by contract: a builder may hand out views of
+    one array per tick (the two limits of a joint share theirs), so a method that needs to
+    scale or normalize rows copies them first.
     """
 
     name: str

@@ -20,6 +20,7 @@ import os
 import queue
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from typing import Any
@@ -53,8 +54,8 @@ def prewarm() -> float | None:
     Every run builds its Stacks through :mod:`scenarios._objective_kernel`; loading that
     kernel from numba's on-disk cache takes about 0.3 s, which every forked child would
     otherwise pay again. Loaded here, the children inherit it. Returns the seconds it took
-    on the first call (None afterwards, or when it failed: a run that needs the kernel then
-    reports the error itself, so the sweep is unaffected).
+    on the first call (None afterwards, or when it failed: a RuntimeWarning says why, and a
+    run that needs the kernel then reports the error itself, so the sweep goes on).
     """
     if _PREWARMED:
         return None
@@ -77,8 +78,14 @@ def prewarm() -> float | None:
                 object_rotation=np.eye(3),
             )
         )
-    except Exception:
+    except Exception as exc:
         _PREWARMED.append(float("nan"))
+        warnings.warn(
+            f"loading the compiled objective kernel before forking failed ({exc!r}); every "
+            "run loads it itself (about 0.3 s more per run) and reports any error",
+            RuntimeWarning,
+            stacklevel=2,
+        )
         return None
     _PREWARMED.append(time.perf_counter() - t0)
     return _PREWARMED[0]

@@ -214,14 +214,17 @@ class ResultsDir:
         return self.write_table()
 
 
-def _git(*args: str) -> str:
+_PROJECT = Path(__file__).resolve().parent.parent
+
+
+def _git(*args: str, cwd: Path = _PROJECT) -> str:
     try:
         out = subprocess.run(
             ["git", *args],
             capture_output=True,
             text=True,
             timeout=10,
-            cwd=Path(__file__).resolve().parent.parent,
+            cwd=cwd,
         )
         return out.stdout.strip() if out.returncode == 0 else ""
     except (OSError, subprocess.SubprocessError):
@@ -239,26 +242,21 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def changed_paths(status: str, top: str) -> list[Path]:
-    """Absolute paths of the entries of ``git status --porcelain`` output (renames: the new
-    name), relative to the work tree ``top``."""
-    out = []
-    for line in status.splitlines():
-        parts = line.strip().split(maxsplit=1)  # "XY path"; the first line may be stripped
-        if len(parts) == 2:
-            name = parts[1].split(" -> ")[-1].strip().strip('"')
-            out.append((Path(top) / name).resolve())
-    return out
-
-
-def is_dirty(status: str, top: str, exclude: Path | None = None) -> bool:
-    """True when a tracked file has uncommitted changes, not counting files inside
-    ``exclude`` (the results folder being written, whose own files a sweep changes)."""
-    paths = changed_paths(status, top)
-    if exclude is None:
-        return bool(paths)
-    ex = Path(exclude).resolve()
-    return any(not p.is_relative_to(ex) for p in paths)
+def is_dirty(cwd: Path, exclude: Path | None = None) -> bool:
+    """True when a tracked file of the git work tree at ``cwd`` has uncommitted changes,
+    not counting files inside ``exclude`` (the results folder being written, whose own
+    files a sweep changes). git applies the exclusion (a ``:(exclude)`` pathspec), so
+    renames, quoted and non-ASCII names count as git sees them."""
+    top = _git("rev-parse", "--show-toplevel", cwd=cwd)
+    if not top:
+        return False
+    spec = ["--", "."]
+    if exclude is not None:
+        ex = Path(exclude).resolve()
+        if ex.is_relative_to(Path(top).resolve()) and ex != Path(top).resolve():
+            spec.append(f":(exclude){ex.relative_to(Path(top).resolve()).as_posix()}")
+    status = _git("status", "--porcelain", "--untracked-files=no", *spec, cwd=Path(top))
+    return bool(status)
 
 
 def machine_info(exclude: Path | None = None) -> dict[str, Any]:
@@ -274,8 +272,6 @@ def machine_info(exclude: Path | None = None) -> dict[str, Any]:
             versions[p] = importlib.metadata.version(p)
         except importlib.metadata.PackageNotFoundError:
             versions[p] = None
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    top = _git("rev-parse", "--show-toplevel")
     return {
         "hostname_hash": hashlib.sha256(platform.node().encode()).hexdigest()[:8],
         "platform": platform.platform(),
@@ -284,7 +280,7 @@ def machine_info(exclude: Path | None = None) -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "packages": versions,
         "commit": _git("rev-parse", "HEAD"),
-        "dirty": is_dirty(status, top, exclude) if top else bool(status),
+        "dirty": is_dirty(_PROJECT, exclude),
         "threads": {
             k: os.environ.get(k)
             for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

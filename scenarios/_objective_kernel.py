@@ -6,7 +6,9 @@ them as :class:`~bench.contract.Objective`\\ s. The formulas are exactly those o
 Python path (``ObjectiveComputer(..., backend="python")``, documented objective by objective
 in :mod:`scenarios.objectives`); ``tests/test_objectives.py`` checks that the two agree to
 rounding and that both match finite differences. It exists for speed only: a Python-level
-assembly of the 23 objectives costs about 50 us per tick, this kernel about 3 us.
+assembly of the 23 objectives costs about 50 us per tick, this kernel about 3 us. Compiled
+with numba's ``error_model="numpy"``: a division by zero (only reachable from non-finite
+input) gives inf/NaN, which ``Stack.check`` reports, as on the Python path.
 
 Layout (row indices; ``n = 7 + n_vehicle``):
 
@@ -73,7 +75,7 @@ JLOG_SERIES_ANGLE = 1e-4
 coefficients (error below 1e-17), above it the closed form."""
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def log3(e: Array, out: Array) -> float:  # pragma: no cover - compiled
     """Rotation vector ``theta`` of a rotation matrix (written into ``out``); returns |theta|.
 
@@ -122,7 +124,7 @@ def log3(e: Array, out: Array) -> float:  # pragma: no cover - compiled
     return ang
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def jlog3(t: Array, ang: float, out: Array) -> None:  # pragma: no cover - compiled
     """Inverse right Jacobian of SO(3) at the rotation vector ``t`` (|t| = ``ang``), into
     ``out`` (3, 3): ``beta I + alpha t t^T + [t]x / 2`` with
@@ -148,7 +150,7 @@ def jlog3(t: Array, ang: float, out: Array) -> None:  # pragma: no cover - compi
     out[2, 1] += 0.5 * t[0]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _put_vehicle(
     jac: Array,
     r: int,
@@ -178,7 +180,7 @@ def _put_vehicle(
             jac[r, na + c] = a5
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def objectives_kernel(
     q: Array,
     quat: Array,

@@ -452,6 +452,23 @@ def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict
 
 _ZERO6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+
+def _kernel_input(x: Any, shape: tuple[int, ...], name: str) -> Array:
+    """An Estimate field as the kernel needs it: float64, C-contiguous, writable (one
+    compiled signature; numba would compile a new one, about 2.5 s, for any other layout),
+    of the expected shape (the kernel does not check bounds).
+
+    Raises:
+        ObjectiveError: a wrong shape.
+    """
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape != shape:
+        raise ObjectiveError(f"estimate {name}: expected shape {shape}, got {a.shape}")
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a, order="C")
+    return a
+
+
 BACKENDS: tuple[str, ...] = ("compiled", "python")
 """Evaluation paths of :class:`ObjectiveComputer` (identical formulas)."""
 
@@ -663,7 +680,14 @@ class ObjectiveComputer:
             "row": {x: r for r, x in enumerate(scalar)},
             "ee": bool(
                 key
-                & {"manipulability", "ee_position", "ee_attitude", "occlusion_tau", "occlusion_eta"}
+                & {
+                    "manipulability",
+                    "ee_position",
+                    "ee_attitude",
+                    "occlusion_l",
+                    "occlusion_tau",
+                    "occlusion_eta",
+                }
             ),
             "elbow": bool(key & {"elbow_angle", "occlusion_l", "occlusion_tau", "occlusion_eta"}),
             "camera": bool(
@@ -747,14 +771,14 @@ class ObjectiveComputer:
         jac = buf[nvals:].reshape(nrows, n)
         _kernel.objectives_kernel(
             robot.q,
-            np.asarray(estimate.vehicle_quat, dtype=float),
+            _kernel_input(estimate.vehicle_quat, (4,), "vehicle_quat"),
             pin.getFrameJacobian(model, data, robot._fid_ee, lwa),
             pin.getFrameJacobian(model, data, robot._fid_elbow, lwa),
             mee.translation,
             mee.rotation,
             data.oMf[robot._fid_elbow].translation,
-            np.asarray(estimate.object_position, dtype=float),
-            np.asarray(estimate.object_rotation, dtype=float),
+            _kernel_input(estimate.object_position, (3,), "object_position"),
+            _kernel_input(estimate.object_rotation, (3, 3), "object_rotation"),
             self._consts,
             self._dofs_idx,
             vals,

@@ -248,7 +248,12 @@ class RobotKinematics:
         self.q = qf[_NQ_FF:].copy()
         pin.computeJointJacobians(self.model, self.data, qf)
         pin.updateFramePlacements(self.model, self.data)
-        w, x, y, z = np.asarray(vehicle_quat, dtype=float).tolist()
+        quat = np.asarray(vehicle_quat, dtype=float)
+        if quat.shape != (4,):
+            raise ValueError(
+                f"vehicle quaternion (w, x, y, z) must have shape (4,), got {quat.shape}"
+            )
+        w, x, y, z = quat.tolist()
         n2 = w * w + x * x + y * y + z * z
         if not (n2 > 0.0 and math.isfinite(n2)):
             raise ValueError(f"vehicle quaternion {vehicle_quat!r} is zero or not finite")

@@ -5,7 +5,9 @@ paragraph), so a method whose answer depends on anything but the Stack sequence 
 own results irreproducible. Every registered method is checked on the same sequence of
 synthetic stacks, except the proxsuite back-ends: proxsuite's results depend on where its
 buffers land in memory (about 1e-16 between solver objects on identical arrays, measured;
-README, Known limitations), which this test would report at random.
+README, Known limitations), which this test would report at random. ``hqp_daqp`` and
+``weighted_qp`` fall back to proxsuite when DAQP fails numerically; on this sequence DAQP
+never fails, so they are checked here (a tick that falls back is not reproducible either).
 """
 
 from __future__ import annotations

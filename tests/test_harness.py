@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -188,25 +187,55 @@ def test_dask_executor_gives_the_same_table_as_the_local_one(tmp_path):
 
 def test_prewarm_loads_the_objective_kernel_once_for_the_forked_runs() -> None:
     """The executors load the compiled objective kernel in the parent before forking runs
-    (children inherit it instead of each loading it from numba's cache)."""
-    from bench import executors
-    from scenarios._objective_kernel import objectives_kernel
-
-    first = executors.prewarm()
-    assert objectives_kernel.signatures  # compiled or loaded in this process
-    assert executors._PREWARMED and math.isfinite(executors._PREWARMED[0])
-    assert first is None or first >= 0.0
-    assert executors.prewarm() is None  # once per process
+    (children inherit it instead of each loading it from numba's cache). In a fresh
+    interpreter: not loaded before, loaded after, once; a failure warns."""
+    code = """
+import math, warnings
+from unittest import mock
+from bench import executors
+from scenarios._objective_kernel import objectives_kernel
+assert not objectives_kernel.signatures
+assert executors.prewarm() >= 0.0 and objectives_kernel.signatures
+assert executors.prewarm() is None and math.isfinite(executors._PREWARMED[0])
+executors._PREWARMED.clear()
+with mock.patch("scenarios.objectives.ObjectiveComputer.compute", side_effect=OSError("x")):
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        assert executors.prewarm() is None
+assert any("OSError" in str(x.message) for x in w), w
+print("ok")
+"""
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parent.parent,
+        timeout=300,
+    )
+    assert res.returncode == 0 and "ok" in res.stdout, res.stderr[-2000:]
 
 
 def test_dirty_flag_ignores_the_results_folder_being_written(tmp_path: Path) -> None:
-    from bench.results import changed_paths, is_dirty
+    from bench.results import is_dirty
 
-    top = str(tmp_path)
-    # as _git returns it: stripped, so the first line lost its leading blank
-    status = "M results/report.md\n M results/runs/a.json\nR  old.py -> results/new.json"
-    assert [p.name for p in changed_paths(status, top)] == ["report.md", "a.json", "new.json"]
-    assert is_dirty(status, top)
-    assert not is_dirty(status, top, exclude=tmp_path / "results")
-    assert is_dirty(status + "\n M bench/runner.py", top, exclude=tmp_path / "results")
-    assert not is_dirty("", top)
+    def git(*args: str) -> None:
+        cmd = ["git", "-c", "user.name=t", "-c", "user.email=t@t", *args]
+        subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "report.md").write_text("a")
+    (tmp_path / "code.py").write_text("a")
+    (tmp_path / "my file.py").write_text("a")
+    git("init", "-q")
+    git("add", "-A")
+    git("commit", "-qm", "init")
+    res = tmp_path / "results"
+    assert not is_dirty(tmp_path) and not is_dirty(tmp_path, exclude=res)
+    (res / "report.md").write_text("b")  # the sweep's own output
+    assert is_dirty(tmp_path) and not is_dirty(tmp_path, exclude=res)
+    (tmp_path / "my file.py").write_text("b")  # a quoted name outside
+    assert is_dirty(tmp_path, exclude=res)
+    git("checkout", "--", "my file.py")
+    git("mv", "code.py", "results/code.py")  # a rename from outside into the folder
+    assert is_dirty(tmp_path, exclude=res)
+    assert not is_dirty(tmp_path / "nowhere")  # not a git work tree

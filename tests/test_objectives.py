@@ -370,3 +370,63 @@ def test_log3_and_jlog3_match_pinocchio() -> None:
 def test_unknown_backend_is_rejected_with_the_valid_ones() -> None:
     with pytest.raises(ObjectiveError, match=r"compiled.*python"):
         ObjectiveComputer(RobotKinematics("4dof"), backend="numba")
+
+
+def test_backends_agree_on_subsets_and_with_a_rotated_grasp_frame() -> None:
+    """Random subsets of objectives (each backend computes only what is asked, including
+    occlusion_l alone) and a grasp frame with a non-zero offset and rotation (the kernel
+    receives the grasp rotation as constants)."""
+    rng = np.random.default_rng(8)
+    params = ObjectiveParams(grasp_offset=(0.02, -0.03, -0.1), grasp_rotation=(0.3, -0.2, 0.5))
+    for variant in VARIANTS:
+        fast = ObjectiveComputer(RobotKinematics(variant), params)
+        ref = ObjectiveComputer(RobotKinematics(variant), params, backend="python")
+        names = fast.available()
+        subsets = [[x] for x in names] + [
+            list(rng.choice(names, size=rng.integers(2, len(names)), replace=False))
+            for _ in range(20)
+        ]
+        for sub in subsets:
+            est = _random_estimate(rng, fast.robot, "random")
+            a, b = fast.compute(est, sub), ref.compute(est, sub)
+            assert list(a) == list(b) and set(a) == set(sub)
+            for k in a:
+                np.testing.assert_allclose(a[k].value, b[k].value, rtol=0, atol=1e-10)
+                np.testing.assert_allclose(a[k].jacobian, b[k].jacobian, rtol=0, atol=1e-9)
+
+
+def test_compiled_inputs_are_shape_checked_and_any_layout_works() -> None:
+    """The kernel reads fixed-size inputs without bounds checks: a wrong shape is an error,
+    not garbage. A transposed, strided or read-only input gives the same objectives as a
+    plain array, without compiling another kernel signature."""
+    from scenarios._objective_kernel import objectives_kernel
+
+    comp = ObjectiveComputer(RobotKinematics("4dof"))
+    ref = _estimate(PAPER_Q, np.eye(3), [0.35, 1.0, 1.75], pin.exp3(np.array([0.1, 0.2, 0.3])))
+    base = comp.compute(ref)
+    n_sig = len(objectives_kernel.signatures)
+    rot_t = np.ascontiguousarray(ref.object_rotation.T).T  # F-ordered, same values
+    pos = np.zeros(6)
+    pos[::2] = ref.object_position  # strided view
+    ro = ref.object_rotation.copy()
+    ro.flags.writeable = False
+    for est in (
+        Estimate(0.0, ref.q, ref.vehicle_position, ref.vehicle_quat, ref.v, pos[::2], rot_t),
+        Estimate(
+            0.0, ref.q, ref.vehicle_position, ref.vehicle_quat, ref.v, ref.object_position, ro
+        ),
+    ):
+        out = comp.compute(est)
+        for k in base:
+            np.testing.assert_array_equal(out[k].value, base[k].value)
+            np.testing.assert_array_equal(out[k].jacobian, base[k].jacobian)
+    assert len(objectives_kernel.signatures) == n_sig
+    for field, bad, match in (
+        ("object_position", np.zeros(2), "object_position"),
+        ("object_rotation", np.eye(2), "object_rotation"),
+        ("vehicle_quat", np.ones(3), "quaternion"),
+    ):
+        kw = {f: getattr(ref, f) for f in ref.__dataclass_fields__}
+        kw[field] = bad
+        with pytest.raises(ValueError, match=match):
+            comp.compute(Estimate(**kw))
