@@ -42,25 +42,6 @@ of the activation band: the task pushes back as soon as it comes into force) or 
 itself (the task only holds sigma_dot = 0 inside the band and pushes back once violated)."""
 
 
-def check_choice(param: str, value: object, options: Sequence[str]) -> str:
-    """Return ``value`` if it is one of ``options``, else raise ValueError listing them."""
-    if value not in options:
-        raise ValueError(f"{param}={value!r} is not valid; choose one of {list(options)}")
-    return str(value)
-
-
-def check_positive(param: str, value: object, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a float if it is a finite number > 0 (or >= 0), else raise."""
-    try:
-        x = float(value)  # type: ignore[arg-type]  # checked by the except clause
-    except (TypeError, ValueError):
-        raise ValueError(f"{param}={value!r} must be a number") from None
-    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{param}={value!r} must be a finite number {bound}")
-    return x
-
-
 def compute_position(kind: str, value: float, bound: float, band: float) -> float:
     """Normalized position t of an inequality value in its band (see the module docstring).
 

@@ -48,25 +48,10 @@ from typing import NamedTuple
 import numpy as np
 
 from bench.contract import Array, Level, Stack
+from methods._checks import check_choice
 
 INEQUALITY_BOUNDS: tuple[str, ...] = ("hard", "activation")
 INEQUALITY_INCLUSIONS: tuple[str, ...] = ("always", "in_band")
-
-
-def check_choice(name: str, value: object, options: tuple[str, ...]) -> str:
-    """Return ``value`` if it is one of ``options``, else raise a ValueError listing them."""
-    if value not in options:
-        raise ValueError(f"{name}={value!r} is not valid; choose one of {list(options)}")
-    return str(value)
-
-
-def check_positive(name: str, value: float, allow_zero: bool = False) -> float:
-    """Return ``value`` as float if finite and > 0 (or >= 0), else raise ValueError."""
-    x = float(value)
-    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
-        need = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be a finite number {need}, got {value!r}")
-    return x
 
 
 @dataclass(frozen=True)

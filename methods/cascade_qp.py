@@ -101,6 +101,7 @@ import numpy as np
 
 from bench.contract import Array, Command, Method, Stack
 from bench.registry import register_method
+from methods._checks import check_choice, check_positive, check_positive_int
 from methods._qp_formulation import (
     INEQUALITY_BOUNDS,
     INEQUALITY_INCLUSIONS,
@@ -109,8 +110,6 @@ from methods._qp_formulation import (
     LevelTask,
     build_cascade_qp,
     build_tasks,
-    check_choice,
-    check_positive,
     find_bad_numbers,
     freeze_level,
 )
@@ -418,12 +417,8 @@ class CascadeQpProxsuite(_Cascade):
         )
         self.eps_abs = check_positive("eps_abs", eps_abs)
         self.eps_rel = check_positive("eps_rel", eps_rel, allow_zero=True)
-        if int(max_iter) < 1:
-            raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
-        self.max_iter = int(max_iter)
-        if int(max_iter_in) < 1:
-            raise ValueError(f"max_iter_in must be a positive integer, got {max_iter_in!r}")
-        self.max_iter_in = int(max_iter_in)
+        self.max_iter = check_positive_int("max_iter", max_iter)
+        self.max_iter_in = check_positive_int("max_iter_in", max_iter_in)
         self._qps: dict[int, tuple[tuple[int, int, int], Any]] = {}
 
     def reset(self) -> None:
@@ -560,9 +555,7 @@ class CascadeQpOsqp(_Cascade):
         if not isinstance(polishing, bool):
             raise ValueError(f"polishing must be True or False, got {polishing!r}")
         self.polishing = polishing
-        if int(max_iter) < 1:
-            raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
-        self.max_iter = int(max_iter)
+        self.max_iter = check_positive_int("max_iter", max_iter)
         self._solvers: dict[int, tuple[tuple[int, int], Any, tuple[Array, ...]]] = {}
 
     def reset(self) -> None:

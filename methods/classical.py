@@ -45,7 +45,7 @@ import numpy as np
 
 from bench.contract import Command, Method, Stack
 from bench.registry import register_method
-from methods._activation import check_choice, check_positive
+from methods._checks import check_choice, check_positive
 from methods._pinv import (
     DEFAULT_DAMPING,
     DEFAULT_SCALE_FLOOR,

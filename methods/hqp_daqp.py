@@ -81,6 +81,7 @@ from numba import njit
 
 from bench.contract import Array, Command, Level, Method, Objective, Stack
 from bench.registry import register_method
+from methods._checks import check_choice, check_positive, check_positive_int
 from methods._qp_formulation import (
     ABSURD,
     DEFAULT_OPTIONS,
@@ -89,8 +90,6 @@ from methods._qp_formulation import (
     FormulationOptions,
     LevelTask,
     build_tasks,
-    check_choice,
-    check_positive,
     compute_row_basis,
     find_bad_numbers,
 )
@@ -971,9 +970,7 @@ class HqpDaqp(Method):
         self.retry_rho_soft = tuple(
             check_positive("retry_rho_soft", r) for r in tuple(retry_rho_soft)
         )
-        if int(iter_limit) < 1:
-            raise ValueError(f"iter_limit must be a positive integer, got {iter_limit!r}")
-        self.iter_limit = int(iter_limit)
+        self.iter_limit = check_positive_int("iter_limit", iter_limit)
         if not isinstance(fallback, bool):
             raise ValueError(f"fallback must be True or False, got {fallback!r}")
         self.fallback = fallback

@@ -39,11 +39,10 @@ from methods._activation import (
     REFERENCE_POINTS,
     LevelTerms,
     alpha_diagnostics,
-    check_choice,
-    check_positive,
     compute_level_terms,
     flatten_levels,
 )
+from methods._checks import check_choice, check_positive
 from methods._pinv import (
     ACTIVATION_CODES,
     DEFAULT_DAMPING,

@@ -47,10 +47,10 @@ from bench.registry import register_method
 from methods._activation import (
     LevelTerms,
     alpha_diagnostics,
-    check_choice,
     compute_level_terms,
     flatten_levels,
 )
+from methods._checks import check_choice
 from methods._pinv import VEHICLE_FAIL, dp_kernel, regularized_pinv
 from methods.simetti import PaperMethod, PaperParams, check_columns
 

@@ -45,6 +45,7 @@ import numpy as np
 
 from bench.contract import Array, Command, Method, Stack
 from bench.registry import register_method
+from methods._checks import check_choice, check_positive, check_positive_int
 from methods._qp_formulation import (
     INEQUALITY_BOUNDS,
     INEQUALITY_INCLUSIONS,
@@ -52,8 +53,6 @@ from methods._qp_formulation import (
     FormulationOptions,
     LevelTask,
     build_tasks,
-    check_choice,
-    check_positive,
     find_bad_numbers,
 )
 
@@ -194,9 +193,7 @@ class WeightedQp(Method):
         self._hard_options = FormulationOptions(inequality_bound, "always")
         self.solver = check_choice("solver", solver, SOLVERS)
         self.tolerance = check_positive("tolerance", tolerance)
-        if int(iter_limit) < 1:
-            raise ValueError(f"iter_limit must be a positive integer, got {iter_limit!r}")
-        self.iter_limit = int(iter_limit)
+        self.iter_limit = check_positive_int("iter_limit", iter_limit)
         if not isinstance(fallback, bool):
             raise ValueError(f"fallback must be True or False, got {fallback!r}")
         self.fallback = fallback
