@@ -293,6 +293,58 @@ class ObjectiveParams:
         return lo, hi
 
 
+_SPECS: dict[str, tuple[str, str, str | None, str | None, str, str]] = {
+    # name: (paper, kind, bound field, band field, gain field, unit); the fields are those
+    # of ObjectiveParams (None: 0, the zeroed vectors' target and band)
+    "manipulability": (
+        "eq. (2)", "lower", "manipulability_min", "manipulability_band",
+        "gain_manipulability", "1",
+    ),
+    "occlusion_l": (
+        "eq. (3)", "lower", "occlusion_l_min", "occlusion_l_band", "gain_occlusion", "m",
+    ),
+    "occlusion_tau": (
+        "eq. (4)", "lower", "occlusion_tau_min", "occlusion_tau_band", "gain_occlusion", "m",
+    ),
+    "occlusion_eta": (
+        "eq. (5)", "upper", "occlusion_eta_max", "occlusion_eta_band", "gain_occlusion", "rad",
+    ),
+    "elbow_angle": (
+        "eq. (6)", "upper", "elbow_angle_max", "elbow_angle_band", "gain_elbow_angle", "rad",
+    ),
+    "camera_centring": (
+        "eq. (7)", "upper", "camera_centring_max", "camera_centring_band", "gain_camera", "rad",
+    ),
+    "camera_distance": (
+        "eq. (8)", "upper", "camera_distance_max", "camera_distance_band", "gain_camera", "m",
+    ),
+    "camera_height_lower": (
+        "eq. (9)", "lower", "camera_height_min", "camera_height_band", "gain_camera", "m",
+    ),
+    "camera_height_upper": (
+        "eq. (9)", "upper", "camera_height_max", "camera_height_band", "gain_camera", "m",
+    ),
+    "horizontal_attitude": (
+        "eq. (10)", "upper", "horizontal_attitude_max", "horizontal_attitude_band",
+        "gain_horizontal_attitude", "rad",
+    ),
+    "ee_position": ("eqs. (11), (43)", "equality", None, None, "gain_ee_position", "m"),
+    "ee_attitude": ("eqs. (11), (43)", "equality", None, None, "gain_ee_attitude", "rad"),
+    "vehicle_motion": (
+        "eq. (45)", "equality", None, None, "gain_vehicle_motion", "m/s, rad/s",
+    ),
+}  # fmt: skip
+"""Equation, kind, parameter fields and unit of every objective but the joint limits, in
+the order of the README's table of defaults."""
+
+
+def _static_fields(p: ObjectiveParams, name: str) -> tuple[str, float, float, float, str]:
+    """``(kind, bound, band, gain, unit)`` of a non-joint objective under ``p``."""
+    _paper, kind, *params, unit = _SPECS[name]
+    bound, band, gain = (0.0 if f is None else float(getattr(p, f)) for f in params)
+    return kind, bound, band, gain, unit
+
+
 def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict[str, Any]]:
     """Thresholds, bands and gains of every objective, for the README.
 
@@ -305,6 +357,23 @@ def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict
     """
     p = params or ObjectiveParams()
     ours = "ours: "
+    sources = {
+        "manipulability": "paper (section 6: hard 0.05, activation from 0.08); gain ours",
+        "occlusion_l": ours + "camera cone radius at the elbow's depth (set off by default)",
+        "occlusion_tau": ours + "keeps the direction of tau defined (set off by default)",
+        "occlusion_eta": ours + "forearm points away from the camera (set off by default)",
+        "elbow_angle": ours + "the camera cone reaches the elbow's path from about 0.7 rad",
+        "camera_centring": ours + "well inside the 35 deg half field of view",
+        "camera_distance": ours
+        + "grasp point about 0.3 m from the camera, room for the arm to extend",
+        "camera_height_lower": ours + "closest comfortable grasp height below the camera",
+        "camera_height_upper": ours
+        + "farthest comfortable grasp height (grasp happens about 1.28 m below)",
+        "horizontal_attitude": ours + "8.6 deg of roll/pitch; 6-DOF vehicle only",
+        "ee_position": ours + f"target = object frame + grasp offset {p.grasp_offset} m",
+        "ee_attitude": ours + "target = object frame (the grasp site's orientation)",
+        "vehicle_motion": "paper (minimize ||v||); gain irrelevant (value is zero)",
+    }
     rows: list[dict[str, Any]] = [
         dict(
             name="joint_limit_q{i}_lower / _upper",
@@ -315,138 +384,22 @@ def objective_defaults_table(params: ObjectiveParams | None = None) -> list[dict
             gain=p.gain_joint_limits,
             unit="rad",
             source=ours + "margin of 3 deg before each physical stop; band of 11 deg",
-        ),
-        dict(
-            name="manipulability",
-            paper="eq. (2)",
-            kind="lower",
-            bound=p.manipulability_min,
-            band=p.manipulability_band,
-            gain=p.gain_manipulability,
-            unit="1",
-            source="paper (section 6: hard 0.05, activation from 0.08); gain ours",
-        ),
-        dict(
-            name="occlusion_l",
-            paper="eq. (3)",
-            kind="lower",
-            bound=p.occlusion_l_min,
-            band=p.occlusion_l_band,
-            gain=p.gain_occlusion,
-            unit="m",
-            source=ours + "camera cone radius at the elbow's depth (set off by default)",
-        ),
-        dict(
-            name="occlusion_tau",
-            paper="eq. (4)",
-            kind="lower",
-            bound=p.occlusion_tau_min,
-            band=p.occlusion_tau_band,
-            gain=p.gain_occlusion,
-            unit="m",
-            source=ours + "keeps the direction of tau defined (set off by default)",
-        ),
-        dict(
-            name="occlusion_eta",
-            paper="eq. (5)",
-            kind="upper",
-            bound=p.occlusion_eta_max,
-            band=p.occlusion_eta_band,
-            gain=p.gain_occlusion,
-            unit="rad",
-            source=ours + "forearm points away from the camera (set off by default)",
-        ),
-        dict(
-            name="elbow_angle",
-            paper="eq. (6)",
-            kind="upper",
-            bound=p.elbow_angle_max,
-            band=p.elbow_angle_band,
-            gain=p.gain_elbow_angle,
-            unit="rad",
-            source=ours + "the camera cone reaches the elbow's path from about 0.7 rad",
-        ),
-        dict(
-            name="camera_centring",
-            paper="eq. (7)",
-            kind="upper",
-            bound=p.camera_centring_max,
-            band=p.camera_centring_band,
-            gain=p.gain_camera,
-            unit="rad",
-            source=ours + "well inside the 35 deg half field of view",
-        ),
-        dict(
-            name="camera_distance",
-            paper="eq. (8)",
-            kind="upper",
-            bound=p.camera_distance_max,
-            band=p.camera_distance_band,
-            gain=p.gain_camera,
-            unit="m",
-            source=ours + "grasp point about 0.3 m from the camera, room for the arm to extend",
-        ),
-        dict(
-            name="camera_height_lower",
-            paper="eq. (9)",
-            kind="lower",
-            bound=p.camera_height_min,
-            band=p.camera_height_band,
-            gain=p.gain_camera,
-            unit="m",
-            source=ours + "closest comfortable grasp height below the camera",
-        ),
-        dict(
-            name="camera_height_upper",
-            paper="eq. (9)",
-            kind="upper",
-            bound=p.camera_height_max,
-            band=p.camera_height_band,
-            gain=p.gain_camera,
-            unit="m",
-            source=ours + "farthest comfortable grasp height (grasp happens about 1.28 m below)",
-        ),
-        dict(
-            name="horizontal_attitude",
-            paper="eq. (10)",
-            kind="upper",
-            bound=p.horizontal_attitude_max,
-            band=p.horizontal_attitude_band,
-            gain=p.gain_horizontal_attitude,
-            unit="rad",
-            source=ours + "8.6 deg of roll/pitch; 6-DOF vehicle only",
-        ),
-        dict(
-            name="ee_position",
-            paper="eqs. (11), (43)",
-            kind="equality",
-            bound=0.0,
-            band=0.0,
-            gain=p.gain_ee_position,
-            unit="m",
-            source=ours + f"target = object frame + grasp offset {p.grasp_offset} m",
-        ),
-        dict(
-            name="ee_attitude",
-            paper="eqs. (11), (43)",
-            kind="equality",
-            bound=0.0,
-            band=0.0,
-            gain=p.gain_ee_attitude,
-            unit="rad",
-            source=ours + "target = object frame (the grasp site's orientation)",
-        ),
-        dict(
-            name="vehicle_motion",
-            paper="eq. (45)",
-            kind="equality",
-            bound=0.0,
-            band=0.0,
-            gain=p.gain_vehicle_motion,
-            unit="m/s, rad/s",
-            source="paper (minimize ||v||); gain irrelevant (value is zero)",
-        ),
+        )
     ]
+    for name, spec in _SPECS.items():
+        kind, bound, band, gain, unit = _static_fields(p, name)
+        rows.append(
+            dict(
+                name=name,
+                paper=spec[0],
+                kind=kind,
+                bound=bound,
+                band=band,
+                gain=gain,
+                unit=unit,
+                source=sources[name],
+            )
+        )
     return rows
 
 
@@ -562,74 +515,8 @@ class ObjectiveComputer:
                 p.gain_joint_limits,
                 "rad",
             )
-        s = self._static
-        s["manipulability"] = (
-            "lower",
-            p.manipulability_min,
-            p.manipulability_band,
-            p.gain_manipulability,
-            "1",
-        )
-        s["elbow_angle"] = (
-            "upper",
-            p.elbow_angle_max,
-            p.elbow_angle_band,
-            p.gain_elbow_angle,
-            "rad",
-        )
-        s["occlusion_l"] = ("lower", p.occlusion_l_min, p.occlusion_l_band, p.gain_occlusion, "m")
-        s["occlusion_tau"] = (
-            "lower",
-            p.occlusion_tau_min,
-            p.occlusion_tau_band,
-            p.gain_occlusion,
-            "m",
-        )
-        s["occlusion_eta"] = (
-            "upper",
-            p.occlusion_eta_max,
-            p.occlusion_eta_band,
-            p.gain_occlusion,
-            "rad",
-        )
-        s["camera_centring"] = (
-            "upper",
-            p.camera_centring_max,
-            p.camera_centring_band,
-            p.gain_camera,
-            "rad",
-        )
-        s["camera_distance"] = (
-            "upper",
-            p.camera_distance_max,
-            p.camera_distance_band,
-            p.gain_camera,
-            "m",
-        )
-        s["camera_height_lower"] = (
-            "lower",
-            p.camera_height_min,
-            p.camera_height_band,
-            p.gain_camera,
-            "m",
-        )
-        s["camera_height_upper"] = (
-            "upper",
-            p.camera_height_max,
-            p.camera_height_band,
-            p.gain_camera,
-            "m",
-        )
-        s["horizontal_attitude"] = (
-            "upper",
-            p.horizontal_attitude_max,
-            p.horizontal_attitude_band,
-            p.gain_horizontal_attitude,
-            "rad",
-        )
-        s["ee_position"] = ("equality", 0.0, 0.0, p.gain_ee_position, "m")
-        s["ee_attitude"] = ("equality", 0.0, 0.0, p.gain_ee_attitude, "rad")
-        s["vehicle_motion"] = ("equality", 0.0, 0.0, p.gain_vehicle_motion, "m/s, rad/s")
+        for name in _SPECS:
+            self._static[name] = _static_fields(p, name)
 
     # ----------------------------------------------------------------- helpers
     def _make(self, name: str, value: Array, jacobian: Array) -> Objective:
