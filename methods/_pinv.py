@@ -81,10 +81,13 @@ on-disk cache is invalidated whenever any of them changes.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
+
+from methods._checks import check_choice, check_positive
 
 Array = NDArray[np.float64]
 
@@ -133,6 +136,46 @@ RAW_THRESHOLD = 0.05
 
 RAW_DAMPING = 0.01
 """Default p_bar(0) with ``row_scaling="none"`` [row's unit squared] (the former default)."""
+
+
+class PinvParams(NamedTuple):
+    """Validated parameters of the regularized pseudo-inverse (eqs. 21, 28) and of the
+    objective scaling, shared by the methods that use it (see :func:`check_pinv_params`)."""
+
+    row_scaling: str
+    singular_threshold: float
+    singular_damping: float
+    singular_shape: str
+    scale_floor: float
+
+
+def check_pinv_params(
+    row_scaling: str,
+    singular_threshold: float | None,
+    singular_damping: float | None,
+    singular_shape: str,
+    scale_floor: float,
+) -> PinvParams:
+    """Validate the pseudo-inverse parameters; a None threshold or damping takes the default
+    of the row scaling (:data:`DEFAULT_THRESHOLD` / :data:`DEFAULT_DAMPING` on scaled rows,
+    :data:`RAW_THRESHOLD` / :data:`RAW_DAMPING` with ``row_scaling="none"``).
+
+    Raises:
+        ValueError: a value out of range or a choice not among the valid ones (listed).
+    """
+    row_scaling = check_choice("row_scaling", row_scaling, ROW_SCALINGS)
+    scaled = row_scaling != "none"
+    if singular_threshold is None:
+        singular_threshold = DEFAULT_THRESHOLD if scaled else RAW_THRESHOLD
+    if singular_damping is None:
+        singular_damping = DEFAULT_DAMPING if scaled else RAW_DAMPING
+    return PinvParams(
+        row_scaling,
+        check_positive("singular_threshold", singular_threshold),
+        check_positive("singular_damping", singular_damping),
+        check_choice("singular_shape", singular_shape, SINGULAR_SHAPES),
+        check_positive("scale_floor", scale_floor),
+    )
 
 
 def objective_scale(jacobian: Array, row_scaling: str = "spectral", floor: float = 1e-3) -> float:

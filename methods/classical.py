@@ -45,15 +45,10 @@ import numpy as np
 
 from bench.contract import Command, Method, Stack
 from bench.registry import register_method
-from methods._checks import check_choice, check_positive
+from methods._checks import check_positive
 from methods._pinv import (
-    DEFAULT_DAMPING,
     DEFAULT_SCALE_FLOOR,
-    DEFAULT_THRESHOLD,
-    RAW_DAMPING,
-    RAW_THRESHOLD,
-    ROW_SCALINGS,
-    SINGULAR_SHAPES,
+    check_pinv_params,
     objective_scale,
     pinv_with_singular_values,
 )
@@ -82,15 +77,6 @@ class Classical(Method):
         scale_floor: floor of c_o [row's unit per unit of y] (default 1e-3), > 0.
     """
 
-    PARAMS = (
-        "interior_fraction",
-        "row_scaling",
-        "scale_floor",
-        "singular_damping",
-        "singular_shape",
-        "singular_threshold",
-    )
-
     def __init__(
         self,
         interior_fraction: float = 1.0,
@@ -101,24 +87,19 @@ class Classical(Method):
         scale_floor: float = DEFAULT_SCALE_FLOOR,
         **unknown: Any,
     ) -> None:
-        if unknown:
-            raise TypeError(
-                f"method 'classical' got unknown parameters {sorted(unknown)}; valid: "
-                f"{list(self.PARAMS)}"
-            )
+        super().__init__(**unknown)
         self.interior_fraction = check_positive(
             "interior_fraction", interior_fraction, allow_zero=True
         )
-        self.row_scaling = check_choice("row_scaling", row_scaling, ROW_SCALINGS)
-        scaled = self.row_scaling != "none"
-        if singular_threshold is None:
-            singular_threshold = DEFAULT_THRESHOLD if scaled else RAW_THRESHOLD
-        if singular_damping is None:
-            singular_damping = DEFAULT_DAMPING if scaled else RAW_DAMPING
-        self.singular_threshold = check_positive("singular_threshold", singular_threshold)
-        self.singular_damping = check_positive("singular_damping", singular_damping)
-        self.singular_shape = check_choice("singular_shape", singular_shape, SINGULAR_SHAPES)
-        self.scale_floor = check_positive("scale_floor", scale_floor)
+        (
+            self.row_scaling,
+            self.singular_threshold,
+            self.singular_damping,
+            self.singular_shape,
+            self.scale_floor,
+        ) = check_pinv_params(
+            row_scaling, singular_threshold, singular_damping, singular_shape, scale_floor
+        )
 
     def compute_target(self, kind: str, bound: float, band: float) -> float:
         """Interior point of an objective [its unit]: the bound for equalities."""

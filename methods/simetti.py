@@ -42,19 +42,16 @@ from methods._activation import (
     compute_level_terms,
     flatten_levels,
 )
-from methods._checks import check_choice, check_positive
+from methods._checks import check_choice
 from methods._pinv import (
     ACTIVATION_CODES,
     DEFAULT_DAMPING,
     DEFAULT_SCALE_FLOOR,
     DEFAULT_THRESHOLD,
-    RAW_DAMPING,
-    RAW_THRESHOLD,
     REFERENCE_CODES,
     ROW_SCALING_CODES,
-    ROW_SCALINGS,
     SHAPE_CODES,
-    SINGULAR_SHAPES,
+    check_pinv_params,
     regularized_pinv,
     simetti_kernel,
 )
@@ -102,16 +99,15 @@ class PaperParams:
     ) -> None:
         self.activation = check_choice("activation", activation, ACTIVATIONS)
         self.reference_point = check_choice("reference_point", reference_point, REFERENCE_POINTS)
-        self.row_scaling = check_choice("row_scaling", row_scaling, ROW_SCALINGS)
-        scaled = self.row_scaling != "none"
-        if singular_threshold is None:
-            singular_threshold = DEFAULT_THRESHOLD if scaled else RAW_THRESHOLD
-        if singular_damping is None:
-            singular_damping = DEFAULT_DAMPING if scaled else RAW_DAMPING
-        self.singular_threshold = check_positive("singular_threshold", singular_threshold)
-        self.singular_damping = check_positive("singular_damping", singular_damping)
-        self.singular_shape = check_choice("singular_shape", singular_shape, SINGULAR_SHAPES)
-        self.scale_floor = check_positive("scale_floor", scale_floor)
+        (
+            self.row_scaling,
+            self.singular_threshold,
+            self.singular_damping,
+            self.singular_shape,
+            self.scale_floor,
+        ) = check_pinv_params(
+            row_scaling, singular_threshold, singular_damping, singular_shape, scale_floor
+        )
         self.backend = check_choice("backend", backend, BACKENDS)
         self.codes = (
             ACTIVATION_CODES[self.activation],
