@@ -195,32 +195,20 @@ def default_priorities(variant: str = "4dof", *, occlusion: bool = False) -> Pri
         raise PriorityError(f"variant {variant!r} is not one of ['4dof', '6dof']")
     attitude = ("horizontal_attitude",) if variant == "6dof" else ()
     occl = OCCLUSION_LEVELS if occlusion else ()
+    camera = ("camera_distance", "camera_height_lower", "camera_height_upper", "camera_centring")
+    arm_inequalities = ("manipulability", "elbow_angle")
+    ee = ("ee_position", "ee_attitude")
     centralized = (
         "joint_limits",
         *attitude,
-        "camera_distance",
-        "camera_height_lower",
-        "camera_height_upper",
-        "camera_centring",
-        "manipulability",
-        "elbow_angle",
+        *camera,
+        *arm_inequalities,
         *occl,
-        "ee_position",
-        "ee_attitude",
+        *ee,
         "vehicle_motion",
     )
-    arm = ("joint_limits", "manipulability", "elbow_angle", "ee_position", "ee_attitude")
-    vehicle = (
-        "joint_limits",
-        "camera_distance",
-        "camera_height_lower",
-        "camera_height_upper",
-        "camera_centring",
-        "manipulability",
-        "elbow_angle",
-        "ee_position",
-        "ee_attitude",
-    )
+    arm = ("joint_limits", *arm_inequalities, *ee)
+    vehicle = ("joint_limits", *camera, *arm_inequalities, *ee)
     return Priorities(centralized=centralized, arm=arm, vehicle=vehicle)
 
 
