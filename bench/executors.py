@@ -94,10 +94,7 @@ def prewarm() -> float | None:
 def failed_row(spec: RunSpec, status: str, reason: str) -> dict[str, Any]:
     """A results row for a run that produced no row of its own."""
     return {
-        "suite": spec.suite,
-        "scenario": spec.scenario,
-        "method": spec.method,
-        "seed": spec.seed,
+        **spec.key(),
         "status": status,
         "reason": reason,
         "success": False,

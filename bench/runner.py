@@ -85,6 +85,15 @@ class RunSpec:
         """Stable identifier, also the relative path of the run's files."""
         return f"{self.suite}__{self.scenario}__{self.method_slug}__seed{self.seed}"
 
+    def key(self) -> dict[str, Any]:
+        """The columns that identify the run in the results table."""
+        return {
+            "suite": self.suite,
+            "scenario": self.scenario,
+            "method": self.method,
+            "seed": self.seed,
+        }
+
     def settings(self) -> dict[str, Any]:
         """Everything that determines the run's result (for hashing)."""
         from bench.overrides import to_plain
@@ -297,10 +306,7 @@ def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
             trace[f"bound/{name}"] = b
             trace[f"band/{name}"] = band
     row = {
-        "suite": spec.suite,
-        "scenario": spec.scenario,
-        "method": spec.method,
-        "seed": spec.seed,
+        **spec.key(),
         "status": status,
         "reason": reason,
         "family": getattr(method, "family", ""),
