@@ -183,7 +183,7 @@ def _put_vehicle(
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def objectives_kernel(
     q: Array,
-    quat: Array,
+    k0: Array,
     jee: Array,
     jel: Array,
     pee: Array,
@@ -200,7 +200,7 @@ def objectives_kernel(
 
     Args:
         q: (7,) joint angles [rad].
-        quat: (4,) vehicle attitude (w, x, y, z), vehicle to world.
+        k0: (3,) world vertical (down) in the vehicle frame (``RobotKinematics.k0``).
         jee, jel: (6, 13) LOCAL_WORLD_ALIGNED Jacobians of the ``ee`` and ``elbow`` sites
             with the free flyer at the identity (arm columns 6..12).
         pee, ree: ``ee`` site position (3,) and rotation (3, 3) in the vehicle frame.
@@ -231,12 +231,8 @@ def objectives_kernel(
     for i in range(na):
         vals[i] = q[i]
 
-    # ---- world vertical in the vehicle frame (third row of the attitude matrix)
-    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    k0x = s * (x * z - w * y)
-    k0y = s * (y * z + w * x)
-    k0z = 1.0 - s * (x * x + y * y)
+    # world vertical in the vehicle frame (third row of the attitude matrix)
+    k0x, k0y, k0z = k0[0], k0[1], k0[2]
 
     # ---- camera objectives, eqs. (7)-(9)
     ox, oy, oz = obj_p[0], obj_p[1], obj_p[2]

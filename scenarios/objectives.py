@@ -646,7 +646,7 @@ class ObjectiveComputer:
 
     def _compute_compiled(self, estimate: Estimate, plan: dict[str, Any]) -> dict[str, Objective]:
         """:meth:`compute` through :func:`scenarios._objective_kernel.objectives_kernel`."""
-        slots = plan.get("slots") or self._slots(plan)
+        slots = self._slots(plan)
         robot = self.robot
         robot.update(estimate.q, estimate.vehicle_quat)
         model, data = robot.model, robot.data
@@ -658,7 +658,7 @@ class ObjectiveComputer:
         jac = buf[nvals:].reshape(nrows, n)
         _kernel.objectives_kernel(
             robot.q,
-            _kernel_input(estimate.vehicle_quat, (4,), "vehicle_quat"),
+            robot.k0,
             pin.getFrameJacobian(model, data, robot._fid_ee, lwa),
             pin.getFrameJacobian(model, data, robot._fid_elbow, lwa),
             mee.translation,
