@@ -316,7 +316,8 @@ for _hz in (50, 100, 200, 400):
             name=f"continuity_{_hz}hz",
             description=f"paper_sim with ideal sensing at the control rate and the arm controlled "
             f"at {_hz} Hz (vehicle at 10 Hz; physics at 400 Hz so every rate divides it)",
-            tags=("continuity",),
+            # the committed sweep: 50 and 200 Hz (a factor 4); continuity_full adds 100, 400
+            tags=("continuity", "continuity_full") if _hz in (50, 200) else ("continuity_full",),
             duration=60.0,
             world={
                 **IDEAL_SENSING,
@@ -463,8 +464,16 @@ register_suite(
 register_suite(
     Suite(
         "continuity",
-        "paper_sim at 50, 100, 200 and 400 Hz control with ideal sensing",
+        "paper_sim at 50 and 200 Hz control with ideal sensing (a factor 4 in the rate)",
         scenario_tag="continuity",
+        method_tag="continuity",
+    )
+)
+register_suite(
+    Suite(
+        "continuity_full",
+        "paper_sim at 50, 100, 200 and 400 Hz control with ideal sensing",
+        scenario_tag="continuity_full",
         method_tag="continuity",
     )
 )

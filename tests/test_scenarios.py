@@ -43,7 +43,8 @@ def _hold_posture_run(name: str, seed: int, duration: float | None = None):
 
 @pytest.mark.parametrize(
     "name",
-    [pytest.param(n, marks=pytest.mark.slow) if n.startswith("continuity_") else n for n in NAMES],
+    # paper_sim in the default suite; the other scenarios' whole durations run in make test-slow
+    [n if n == "paper_sim" else pytest.param(n, marks=pytest.mark.slow) for n in NAMES],
 )
 def test_scenario_builds_and_steps_its_duration_without_mujoco_warnings(name):
     world, samples = _hold_posture_run(name, seed=0)
@@ -88,10 +89,11 @@ def test_suites_select_registered_scenarios():
         for s in suite_scenarios(name):
             assert s in SCENARIOS
     assert set(suite_scenarios("paper")) == {"paper_sim", "pool", "harbour"}
-    rates = sorted(
-        build_configs(get_scenario(s), 0)[0].arm_rate for s in suite_scenarios("continuity")
-    )
-    assert rates == [50.0, 100.0, 200.0, 400.0]
+    def rates(suite: str) -> list[float]:
+        return sorted(build_configs(get_scenario(s), 0)[0].arm_rate for s in suite_scenarios(suite))
+
+    assert rates("continuity") == [50.0, 200.0]  # the committed sweep: a factor 4
+    assert rates("continuity_full") == [50.0, 100.0, 200.0, 400.0]
 
 
 @pytest.mark.parametrize(
