@@ -183,3 +183,31 @@ def test_a_joint_past_its_limit_is_driven_back():
     cmd = SNS().solve(st)
     assert cmd.qdot[2] == pytest.approx(-1.0)  # the largest recovery the limits allow
     assert cmd.diagnostics["sns_presaturated"] == 1.0
+
+
+def test_weighted_variant_gives_the_vehicle_a_smaller_share():
+    from bench import registry
+
+    spec = registry.resolve_method("sns.weighted")
+    assert spec.params["vehicle_weight"] == 10.0
+    plain, weighted = SNS(), spec.make()
+    for seed in range(20):
+        # two full-rank equality levels on arm and vehicle, no joint limits: no saturation
+        st = random_stack(
+            np.random.default_rng(seed), [LevelSpec(3), LevelSpec(3)], n_arm=N_ARM, n_vehicle=N_VEH
+        )
+        a, b = plain.solve(st), weighted.solve(st)
+        assert np.linalg.norm(b.v) < np.linalg.norm(a.v)
+
+
+@pytest.mark.slow
+def test_weighted_variant_completes_the_transitions_grasp():
+    # sns (w = 1) presses a finger on the box 0.105 m short of the grasp: docs/decisions.md, sns
+    from bench.runner import RunSpec, run
+
+    spec = RunSpec.create(
+        "test", "transitions", "sns.weighted", fidelity_every=0, anatomy=False, duration=12.5
+    )
+    row = run(spec).row
+    assert row["status"] == "ok", row["reason"]
+    assert row["action_time/grasp"] < 9.0  # grasp done by 12.4 s (approach 3.5 s)

@@ -64,6 +64,13 @@ inward modes kept), each mode solved with the SNS above. The default selection i
 ``"fewest_frozen"``: on the exact recursion a constrained solution has the larger norm, so
 the norm rules would pick the most constrained mode (see :mod:`methods.set_based`).
 
+Arm and vehicle share the motion by the weighted minimum norm of :mod:`methods.set_based`
+(``vehicle_weight`` w; vehicle columns scaled by ``1/sqrt(w)``); SNS itself, written for a
+fixed base, has no such weight, so the default is w = 1 (the plain pseudo-inverse). The variant
+``sns.weighted`` runs w = :data:`WEIGHTED_VEHICLE_WEIGHT`, ``set_based``'s swept value (on
+``transitions`` the w = 1 path presses a finger against the box 0.109 m from the
+grasp point and the grasp times out, with no joint saturated; docs/decisions.md, section sns).
+
 Diagnostics: those of ``set_based`` plus ``sns_iterations`` (passes of (N2) in the selected
 mode), ``sns_saturated`` (bounded joints at a bound in the command), ``sns_tasks_dropped``,
 ``sns_clipped``, ``sns_presaturated``, and ``scale/<level>`` (task scale factor of every
@@ -80,7 +87,7 @@ import numpy as np
 
 from bench.contract import Level, Objective, Stack
 from bench.params import Param
-from bench.registry import register_method
+from bench.registry import register_method, register_variant
 from methods.activation.simetti import with_backend
 from methods.set_based import PINV_PARAMS, SET_TASK_PARAMS, SetTaskMethod
 from methods.set_based._reference import SELECTIONS
@@ -97,6 +104,11 @@ ACCELERATION_LIMIT = 4.0
 worst joint, has 60 N m of torque (scene file), about 13 N m of it held by net weight, and a
 largest inertia of 10.7 kg m^2 over the joint range (MuJoCo mass matrix): (60 - 13) / 10.7 =
 4.4 rad/s^2, rounded down. The wrist joints could do 20-100 rad/s^2."""
+
+
+WEIGHTED_VEHICLE_WEIGHT = 10.0
+"""vehicle_weight of the variant ``sns.weighted``: the value of ``set_based``'s sweep
+(docs/decisions.md, section set_based), the UVMS weighted minimum norm."""
 
 
 def joint_limit_column(o: Objective, n_arm: int) -> int:
@@ -270,6 +282,17 @@ class SNS(SetTaskMethod):
                 key = keys[lv.name] = "scale/" + lv.name
             out[key] = float(s)
         return out
+
+
+register_variant(
+    "sns.weighted",
+    "sns",
+    description=(
+        "sns with the vehicle weighted in the minimum norm (w = 10, set_based's value): the "
+        "vehicle takes a smaller share of every correction"
+    ),
+    vehicle_weight=WEIGHTED_VEHICLE_WEIGHT,
+)
 
 
 @register_method(
