@@ -30,8 +30,9 @@ $(STAMP): pyproject.toml examples/plugin/pyproject.toml
 
 venv: $(STAMP)
 
+# The default suite in two worker processes (one a core), each test file in one worker.
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" -n 2 --dist loadfile
 
 # The long closed-loop runs, sweeps and the 1000-problem hard-generator checks (CI runs them).
 test-slow: $(STAMP)

@@ -23,6 +23,7 @@ def _commands(prefix: str) -> list[str]:
     return out
 
 
+@pytest.mark.slow  # one fresh interpreter per command (make test-slow)
 def test_every_list_command_of_the_readme_runs():
     cmds = [c for c in _commands(".venv/bin/python -m bench list") if "|" not in c]
     assert {c.split()[-1] for c in cmds} == {"methods", "scenarios", "suites"}
@@ -118,6 +119,7 @@ def _adding_a_method_block() -> list[str]:
     return [ln.split("   #", 1)[0].strip() for ln in block.strip().splitlines()]
 
 
+@pytest.mark.slow  # a copy of the project compiles its kernels afresh (make test-slow)
 def test_adding_a_method_works_as_the_readme_says(tmp_path):
     """The README's four commands, run literally in a copy of the project."""
     import shutil

@@ -88,6 +88,7 @@ def test_mp4_has_the_expected_number_of_frames(tmp_path):
     assert np.abs(frames[0] - frames[-1]).mean() > 0.5
 
 
+@pytest.mark.slow  # three fresh interpreters (make test-slow)
 def test_bad_requests_are_rejected_with_the_valid_options(tmp_path):
     res = _render(tmp_path / "run.avi", "--duration", "0.1")
     assert res.returncode == 2 and ".mp4, .gif" in res.stderr

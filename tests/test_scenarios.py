@@ -89,6 +89,7 @@ def test_suites_select_registered_scenarios():
         for s in suite_scenarios(name):
             assert s in SCENARIOS
     assert set(suite_scenarios("paper")) == {"paper_sim", "pool", "harbour"}
+
     def rates(suite: str) -> list[float]:
         return sorted(build_configs(get_scenario(s), 0)[0].arm_rate for s in suite_scenarios(suite))
 

@@ -353,6 +353,7 @@ def test_same_seed_gives_bit_identical_traces_and_different_seeds_differ() -> No
     assert np.array_equal(_trace(world), a)
 
 
+@pytest.mark.slow  # a whole 60 s run (make test-slow)
 def test_no_mujoco_warnings_over_a_sixty_second_run() -> None:
     res = run_demo(60.0, "4dof", seed=0)
     assert res["steps"] == 6000
