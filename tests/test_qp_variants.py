@@ -237,3 +237,26 @@ def test_damped_answers_verify_against_the_damped_problem_without_second_attempt
     t = res.trace
     second = [c for c in t.columns if "fallback" in c or "cold_resolve" in c]
     assert second and all(float(t[c].sum()) == 0.0 for c in second)
+
+
+@pytest.mark.parametrize(
+    ("name", "base"),
+    [
+        ("hqp_daqp.unverified", "hqp_daqp"),
+        ("cascade_qp.proxsuite.unverified", "cascade_qp.proxsuite"),
+    ],
+)
+def test_unverified_timing_variants_return_the_solvers_answer_and_say_so(name, base):
+    """verify=False: the solver's answer unchanged where it verifies, flagged, never compared."""
+    assert "compared" not in method_tags(name) and "continuity" not in method_tags(name)
+    assert resolve_method(name).params["verify"] is False
+    for seed in range(4):
+        specs = [LevelSpec(4, 4, "equality"), LevelSpec(6, 6, "upper"), LevelSpec(5, 5, "equality")]
+        st = random_stack(np.random.default_rng(seed), specs)
+        exact, fast = make_method(base).solve(st), make_method(name).solve(st)
+        assert exact.ok and fast.ok, (exact.reason, fast.reason)
+        assert fast.diagnostics["unverified"] == 1.0
+        assert "unverified" not in exact.diagnostics
+        y = np.concatenate([exact.qdot, exact.v])
+        y_fast = np.concatenate([fast.qdot, fast.v])
+        assert np.allclose(y_fast, y, atol=1e-6 * max(1.0, float(np.abs(y).max())))

@@ -99,6 +99,13 @@ CASCADE_PARAMS: tuple[Param, ...] = (
         "over from it (every level certified by its KKT conditions; diag fallback_polish), "
         "as hqp_daqp does; False fails the tick instead",
     ),
+    flag(
+        "verify",
+        True,
+        "certify every answer (KKT of every level, methods.hqp.verify) before returning it; "
+        "False returns the cascade's answer unchecked (diag unverified = 1): for timing the "
+        "solver alone, not exact-or-failed, so not in the compared suites",
+    ),
     Param(
         "verify_tolerance",
         5e-7,
@@ -223,6 +230,11 @@ class CascadeMethod(Method):
         }
         judged = self._judged_tasks(tasks, stack.n)
         y, why = self._cascade(stack.n, tasks, diag, cold=False)
+        if not p["verify"]:  # timing variant: the solver's answer as it is
+            diag["unverified"] = 1.0
+            if y is None:
+                return Command.failure(stack, why, **diag)
+            return Command.from_y(y, stack.n_arm, diag)
         cert = self._certify(judged, y, diag)
         if cert is not None and cert.verified and y is not None:
             return Command.from_y(y, stack.n_arm, diag)
@@ -334,4 +346,12 @@ register_variant(
     last_level_damping=DAMPED_LAST_LEVEL,
     regularization=DAMPED_REGULARIZATION,
     minimum_norm=False,
+)
+
+register_variant(
+    "cascade_qp.proxsuite.unverified",
+    "cascade_qp.proxsuite",
+    description="timing only: the proxsuite cascade returning its answer without the "
+    "certificate (not exact-or-failed; not in the compared suites)",
+    verify=False,
 )

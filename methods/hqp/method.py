@@ -99,6 +99,13 @@ HQP_PARAMS: tuple[Param, ...] = (
         low=0.0,
         low_open=True,
     ),
+    flag(
+        "verify",
+        True,
+        "certify every answer (KKT of every level, methods.hqp.verify) before returning it; "
+        "False returns DAQP's answer unchecked (diag unverified = 1): for timing the solver "
+        "alone, not exact-or-failed, so not in the compared suites",
+    ),
     Param(
         "verify_tolerance",
         RESIDUAL_TOL,
@@ -201,6 +208,8 @@ class HqpDaqp(Method):
             "fallback_polish": 0.0,
             "fallback_proxsuite": 0.0,
         }
+        if not p["verify"]:
+            diag["unverified"] = 1.0
         reasons: list[str] = []
         polished: Certificate | None = None
         check = p["backend"] != "numba"
@@ -213,6 +222,8 @@ class HqpDaqp(Method):
                 if not res.numerical:
                     return Command.failure(stack, res.reason, **diag)
                 continue
+            if not p["verify"]:  # timing variant: DAQP's answer as it is
+                return Command.from_y(res.y, stack.n_arm, diag)
             cert = certify_lexicographic(tasks, res.y, vtol)
             if cert.verified:
                 return Command.from_y(res.y, stack.n_arm, diag)
@@ -270,4 +281,12 @@ register_variant(
     "level): continuous, every higher level exact",
     tags=("compared", "continuity"),
     last_level_damping=DAMPED_LAST_LEVEL,
+)
+
+register_variant(
+    "hqp_daqp.unverified",
+    "hqp_daqp",
+    description="timing only: hqp_daqp returning DAQP's answer without the certificate "
+    "(not exact-or-failed; not in the compared suites), to show the solver's own cost",
+    verify=False,
 )
