@@ -64,6 +64,11 @@ KNOWN_LIMITATIONS = (
     "The committed results cover the paper, continuity and transitions suites with one seed; "
     "the standard suite (every scenario, 3 seeds) and the Monte Carlo suite are not "
     "committed: run them with `python -m bench run --suite standard`.",
+    "The elbow angle of eq. (6), psi = atan2(e_y, e_x) of the elbow seen from the arm base, "
+    "is undefined when the elbow passes the arm base's vertical (|e_xy| -> 0): |psi| then "
+    "swings by up to pi for a millimetre of motion (harbour, simetti_dp, t = 56.1 s: 0.1 to "
+    "2.8 rad while |e_xy| goes through 0.02 mm), and those ticks count as elbow-angle band "
+    "excursions and violations although the arm barely moves.",
     "The paper-claims section checks simetti and simetti_dp only; the seed's variants "
     "(simetti.paper, simetti.binary) appear in the tables, not in the claims.",
 )
