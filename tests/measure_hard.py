@@ -72,7 +72,8 @@ METHODS: tuple[str, ...] = (
 )
 FRESH: tuple[str, ...] = ("cascade_qp.proxsuite", "cascade_qp.osqp")
 ORACLE_LOCATIONS: tuple[str, ...] = ("methods.oracle", "methods.hqp_daqp")
-DEFAULT_OUT = Path(__file__).resolve().parent / "fixtures" / "hard_failing_seeds.json"
+DEFAULT_OUT = Path(__file__).resolve().parents[1] / "out" / "hard_failing_seeds.json"
+"""Where the failing seeds go (an ignored folder: they are an output, not a fixture)."""
 
 
 def _same_tree(modname: str) -> bool:
