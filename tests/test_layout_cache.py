@@ -2,7 +2,7 @@
 
 The builder's gather entry (bench.contract.GATHER_KEY) is checked against the concatenation.
 Every test compares a method using the cache with the same method on the former path
-(``flatten_levels`` on every call; icat's own for icat): qdot and v must be bit-identical
+(``flatten_levels`` on every call): qdot and v must be bit-identical
 (``np.array_equal``), on the paper Stack, along a closed-loop run, on Stacks whose arrays
 are not views of one buffer, and when the structure changes between calls (an action's
 levels removed).
@@ -22,7 +22,6 @@ from bench.contract import GATHER_KEY, Command, Level, Stack
 from bench.runner import current_action
 from bench.testing import paper_like_specs, random_stack
 from methods.activation.arrays import FlatLevels, LayoutCache, flatten_levels, gather_source
-from methods.icat.terms import flatten_levels as icat_flatten_levels
 
 METHODS = ("simetti", "simetti_dp", "icat")
 
@@ -48,7 +47,7 @@ class _NoLayouts(dict):  # type: ignore[type-arg]
     """icat's layout caches, replaced by the former path (a fresh flatten every call)."""
 
     def get(self, key: Any, default: Any = None) -> Any:
-        return lambda levels, source=None: icat_flatten_levels(levels)
+        return lambda levels, source=None: flatten_levels(levels)
 
 
 def _assert_same(a: Command, b: Command) -> None:

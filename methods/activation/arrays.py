@@ -61,6 +61,7 @@ class FlatLevels(NamedTuple):
         level_objectives: (L,) number of objectives in each level.
         inequality_names: names of the inequality objectives, in row order.
         inequality_rows: (n_ineq,) row index of each inequality objective.
+        names: every objective's name, in order (icat's a_p vector).
     """
 
     jacobian: Array
@@ -69,15 +70,19 @@ class FlatLevels(NamedTuple):
     level_objectives: NDArray[np.int64]
     inequality_names: list[str]
     inequality_rows: NDArray[np.int64]
+    names: list[str]
 
 
 def flatten_levels(levels: Sequence[Level]) -> FlatLevels:
-    """Flatten levels into :class:`FlatLevels` (one Python pass, five numpy calls)."""
+    """Flatten levels into :class:`FlatLevels` (one Python pass, five numpy calls).
+
+    The simetti, simetti_dp, icat, icat_dp, set_based and idv methods all read it."""
     jacs = []
     vals = []
     flat: list[float] = []
     counts = []
     names = []
+    ineq = []
     ineq_rows = []
     row = 0
     codes = KIND_CODES
@@ -91,8 +96,9 @@ def flatten_levels(levels: Sequence[Level]) -> FlatLevels:
             vals.append(v)
             kind = o.kind
             flat += (codes[kind], o.bound, o.band, o.gain, m)
+            names.append(o.name)
             if kind != "equality":
-                names.append(o.name)
+                ineq.append(o.name)
                 ineq_rows.append(row)
             row += m
     return FlatLevels(
@@ -100,8 +106,9 @@ def flatten_levels(levels: Sequence[Level]) -> FlatLevels:
         np.concatenate(vals),
         np.array(flat).reshape(-1, 5),
         np.array(counts, dtype=np.int64),
-        names,
+        ineq,
         np.array(ineq_rows, dtype=np.int64),
+        names,
     )
 
 
@@ -124,8 +131,7 @@ class LayoutCache:
     """:func:`flatten_levels` that reuses the per-objective part of the previous call.
 
     ``flatten`` is any function of that form whose result is a NamedTuple starting with
-    the stacked Jacobian and values, the rest depending only on the structure
-    (:func:`methods.icat.terms.flatten_levels` too).
+    the stacked Jacobian and values, the rest depending only on the structure.
 
     The per-objective parameters, level counts, inequality names and rows depend only on
     the levels' structure: the number of levels and objectives, each level's objective

@@ -76,7 +76,7 @@ from methods.activation.simetti import (
     PAPER_PARAMS,
     PaperMethod,
     check_columns,
-    with_backend,
+    register_numpy_backend,
 )
 
 DP_ROW_SCALINGS: tuple[str, ...] = ("arm", "full_row")
@@ -228,16 +228,9 @@ class SimettiDP(PaperMethod):
         return Command(qdot=qdot, v=v_out, diagnostics=diag)
 
 
-@register_method(
-    "simetti_dp.numpy",
-    family="DP coordinator",
-    description="simetti_dp with the readable numpy back-end (reference for the numba kernel)",
-)
+@register_numpy_backend("simetti_dp", "DP coordinator")
 class SimettiDPNumpy(SimettiDP):
-    """:class:`SimettiDP` with ``backend="numpy"`` by default."""
-
-    PARAMS = with_backend(DP_PARAMS, "numpy")
-    perf_target_us: ClassVar[float | None] = None
+    """:class:`SimettiDP` with ``backend="numpy"`` by default (:func:`register_numpy_backend`)."""
 
 
 register_variant(

@@ -28,8 +28,8 @@ Back-ends: ``"numba"`` runs the whole recursion in one compiled call
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -97,6 +97,31 @@ PAPER_PARAMS: tuple[Param, ...] = (
 def with_backend(table: tuple[Param, ...], backend: str) -> tuple[Param, ...]:
     """``table`` with another default ``backend`` (the ``.numpy`` registrations)."""
     return tuple(p.with_default(backend) if p.name == "backend" else p for p in table)
+
+
+MethodClass = TypeVar("MethodClass", bound=type[Method])
+
+
+def register_numpy_backend(name: str, family: str) -> Callable[[MethodClass], MethodClass]:
+    """Class decorator registering a subclass of method ``name`` as ``name.numpy``.
+
+    The subclass gets its parent's ``PARAMS`` with ``backend="numpy"`` by default
+    (:func:`with_backend`) and no perf target (``perf_target_us = None``: the readable numpy
+    reference of the numba kernel is not held to the kernel's speed).
+    """
+
+    def deco(cls: MethodClass) -> MethodClass:
+        if cls.PARAMS is None:
+            raise TypeError(f"{cls.__name__}: a .numpy method needs its parent's PARAMS table")
+        cls.PARAMS = with_backend(cls.PARAMS, "numpy")
+        cls.perf_target_us = None
+        return register_method(
+            f"{name}.numpy",
+            family=family,
+            description=f"{name} with the readable numpy back-end (reference for the numba kernel)",
+        )(cls)
+
+    return deco
 
 
 def check_columns(stack: Stack, levels: Sequence[Level]) -> str:
@@ -209,16 +234,9 @@ class Simetti(PaperMethod):
         return Command(qdot=y[: stack.n_arm], v=y[stack.n_arm :], diagnostics=diag)
 
 
-@register_method(
-    "simetti.numpy",
-    family="activation-function recursion",
-    description="simetti with the readable numpy back-end (reference for the numba kernel)",
-)
+@register_numpy_backend("simetti", "activation-function recursion")
 class SimettiNumpy(Simetti):
-    """:class:`Simetti` with ``backend="numpy"`` by default."""
-
-    PARAMS = with_backend(PAPER_PARAMS, "numpy")
-    perf_target_us: ClassVar[float | None] = None
+    """:class:`Simetti` with ``backend="numpy"`` by default (:func:`register_numpy_backend`)."""
 
 
 register_variant(

@@ -42,17 +42,15 @@ import numpy as np
 
 from bench.contract import Array, Command, Level, Method, Stack
 from bench.registry import register_method, register_variant
-from methods.activation.arrays import LayoutCache, gather_source
+from methods.activation.arrays import FlatLevels, LayoutCache, flatten_levels, gather_source
 from methods.icat.kernel import FINAL_FAIL, icat_kernel
 from methods.icat.recursion import ICAT_PARAMS, compute_budget, solve_recursion_numpy
 from methods.icat.regpinv import PINV_FORM_CODES
 from methods.icat.terms import (
     ROW_SCALING_CODES,
-    FlatLevels,
     LevelRows,
     TransitionTracker,
     compute_level_rows,
-    flatten_levels,
 )
 
 _LEVEL_NAME = attrgetter("name")

@@ -46,7 +46,6 @@ from methods.icat.regpinv import bell_increasing
 
 Array = NDArray[np.float64]
 
-KIND_CODES: dict[str, int] = {"equality": 0, "lower": 1, "upper": 2}
 ROW_SCALINGS: tuple[str, ...] = ("spectral", "none")
 ROW_SCALING_CODES: dict[str, int] = {"spectral": 0, "none": 1}
 
@@ -132,65 +131,6 @@ def compute_level_rows(
                 )
         out.append(LevelRows(np.vstack(jacs), np.array(act), np.array(ref)))
     return out, alphas
-
-
-class FlatLevels(NamedTuple):
-    """Levels flattened into contiguous arrays for the compiled kernel.
-
-    Attributes:
-        jacobian: (R, n) every row, in priority order.
-        value: (R,) every value.
-        params: (n_obj, 5) per objective: kind code, bound, band, gain [1/s], rows.
-        level_objectives: (L,) objectives per level.
-        names: every objective's name, in order (for the a_p vector).
-        inequality_names: names of the inequality objectives, in order.
-        inequality_rows: (n_ineq,) their row indices.
-    """
-
-    jacobian: Array
-    value: Array
-    params: Array
-    level_objectives: NDArray[np.int64]
-    names: list[str]
-    inequality_names: list[str]
-    inequality_rows: NDArray[np.int64]
-
-
-def flatten_levels(levels: Sequence[Level]) -> FlatLevels:
-    """Flatten levels into :class:`FlatLevels` (one Python pass, a few numpy calls)."""
-    jacs: list[Array] = []
-    vals: list[Array] = []
-    flat: list[float] = []
-    counts: list[int] = []
-    names: list[str] = []
-    ineq: list[str] = []
-    ineq_rows: list[int] = []
-    row = 0
-    codes = KIND_CODES
-    for lv in levels:
-        objs = lv.objectives
-        counts.append(len(objs))
-        for o in objs:
-            v = o.value
-            m = len(v)
-            jacs.append(o.jacobian)
-            vals.append(v)
-            kind = o.kind
-            flat += (codes[kind], o.bound, o.band, o.gain, m)
-            names.append(o.name)
-            if kind != "equality":
-                ineq.append(o.name)
-                ineq_rows.append(row)
-            row += m
-    return FlatLevels(
-        np.concatenate(jacs),
-        np.concatenate(vals),
-        np.array(flat).reshape(-1, 5),
-        np.array(counts, dtype=np.int64),
-        names,
-        ineq,
-        np.array(ineq_rows, dtype=np.int64),
-    )
 
 
 class _Ramp(NamedTuple):

@@ -93,7 +93,7 @@ from methods.activation.functions import (
     compute_reference_rate,
 )
 from methods.activation.pinv import objective_scale, p_bar, resolve_pinv_defaults
-from methods.activation.simetti import with_backend
+from methods.activation.simetti import register_numpy_backend
 from methods.options import BACKEND, PINV_OPTIONS
 
 Array = NDArray[np.float64]
@@ -426,12 +426,6 @@ class IDV(Method):
         return Command(qdot=y[: stack.n_arm].copy(), v=y[stack.n_arm :].copy(), diagnostics=diag)
 
 
-@register_method(
-    "idv.numpy",
-    family="intermediate desired value",
-    description="idv with the readable numpy back-end (reference for the numba kernel)",
-)
+@register_numpy_backend("idv", "intermediate desired value")
 class IDVNumpy(IDV):
-    """:class:`IDV` with ``backend="numpy"`` by default."""
-
-    PARAMS = with_backend(IDV_PARAMS, "numpy")
+    """:class:`IDV` with ``backend="numpy"`` by default (:func:`register_numpy_backend`)."""

@@ -27,13 +27,15 @@ cost is ``sqrt(w_k)`` (pink and mink square their costs).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
-from bench.contract import Array, Objective, Stack
+from bench.contract import Array, Command, Method, Objective, Stack
 from bench.params import Param
+from bench.registry import register_method
 
 SOLVERS: tuple[str, ...] = ("daqp", "proxqp", "osqp", "clarabel")
 """qpsolvers back-ends offered (installed with the project). Default daqp: mink installs it
@@ -219,3 +221,127 @@ def joint_bounds_from_stack(
 def task_gain(gamma: float, dt: float) -> float:
     """The libraries' per-step task gain alpha = gamma dt, clipped to their range [0, 1]."""
     return min(1.0, max(0.0, gamma * dt)) if math.isfinite(gamma * dt) else 1.0
+
+
+TaskRow = tuple[Array, Array, float, float]
+"""A custom equality task's numbers: (error ``s - bound``, Jacobian, gain gamma, weight)."""
+
+
+def custom_rows(stack: Stack, split: Split) -> tuple[Array, Array, Array, list[TaskRow]] | None:
+    """The custom barrier rows (:func:`barrier_rows`) and custom task rows of this tick, or
+    None when any of their entries is non-finite or absurd (checked before any solver call)."""
+    h, jac, gam = barrier_rows(stack, split.rows)
+    task_rows: list[TaskRow] = []
+    for pos in split.tasks:
+        o = objective_at(stack, pos)
+        task_rows.append((o.value - o.bound, o.jacobian, o.gain, split.weights[pos[0]]))
+    if not all_sane(h, jac, gam, *(a for r in task_rows for a in r[:2])):
+        return None
+    return h, jac, gam, task_rows
+
+
+def set_task_rows(row_tasks: list[Any], task_rows: list[TaskRow], P: Array, dt: float) -> None:
+    """Hand each custom task its row of this tick, mapped to the library's tangent by ``P``,
+    with cost ``sqrt(w)`` and gain :func:`task_gain`."""
+    for task, (err, jrow, gamma, w) in zip(row_tasks, task_rows, strict=True):
+        task.set_row(err, jrow @ P, math.sqrt(w), task_gain(gamma, dt))
+
+
+def frame_task_costs(split: Split) -> tuple[tuple[int, int] | None, float, float]:
+    """(lead objective whose gain drives the frame task, position cost, orientation cost):
+    the costs are ``sqrt(w)`` of the ``ee_position`` / ``ee_attitude`` levels, 0 when absent;
+    the lead is ``ee_position`` when present, else ``ee_attitude`` (None: no frame task)."""
+    lead = split.ee_position if split.ee_position is not None else split.ee_attitude
+    w = split.weights
+    pos_cost = math.sqrt(w[split.ee_position[0]]) if split.ee_position else 0.0
+    att_cost = math.sqrt(w[split.ee_attitude[0]]) if split.ee_attitude else 0.0
+    return lead, pos_cost, att_cost
+
+
+def changed_joint_bounds(
+    st: dict[str, Any], stack: Stack, split: Split
+) -> tuple[Array, Array] | None:
+    """The Stack's joint bounds (:func:`joint_bounds_from_stack` over ``st["model_bounds"]``)
+    when they differ from the ones last given to the library (``st["bounds"]``, updated),
+    else None."""
+    lo, up = joint_bounds_from_stack(stack, split, *st["model_bounds"])
+    old = st["bounds"]
+    if old is not None and np.array_equal(old[0], lo) and np.array_equal(old[1], up):
+        return None
+    st["bounds"] = (lo, up)
+    return lo, up
+
+
+FAMILY = "IK library (weighted QP)"
+"""Family of the methods that run an IK library."""
+
+TAGS: tuple[str, ...] = ("compared", "continuity")
+"""Selection tags of every peer method (both in the comparison and the rate sweep)."""
+
+PM = TypeVar("PM", bound=type[Method])
+
+
+def register_peer(name: str, *, library: str, description: str) -> Callable[[PM], PM]:
+    """``register_method`` with what the peer methods share: family, requirement, tags."""
+    return register_method(
+        name, family=FAMILY, description=description, requires=(library,), tags=TAGS
+    )
+
+
+DAMPED_COST = 0.1
+"""DampingTask cost of ``pink.damped`` and ``mink.damped``: the smallest of the sweep 1e-3,
+1e-2, 1e-1, 0.3 (paper_sim, 30 s) with no qdot step above 0.5 rad/s after the start (weight
+1e-2 on qdot). With the default 1e-3 (weight 1e-6, the cost of mink's PostureTask example)
+the arm's redundant direction is nearly free and the solution jumps between the two faces of
+the velocity box (steps of 2 v_max, hundreds of them)."""
+
+DAMPED_DESCRIPTION = (
+    "with DampingTask cost 0.1 on the arm (the regularization that removes "
+    "the velocity-box chattering, from a documented sweep)"
+)
+
+
+def damped_params(params: tuple[Param, ...]) -> tuple[Param, ...]:
+    """``params`` with ``damping_cost`` defaulting to :data:`DAMPED_COST`."""
+    return tuple(q.with_default(DAMPED_COST) if q.name == "damping_cost" else q for q in params)
+
+
+class PeerMethod(Method):
+    """The frame of a method running an IK library: a state built per Stack layout
+    (untimed, rebuilt when the layout changes) and the shared end of a solve.
+
+    Subclasses set ``LIBRARY`` and implement ``_build(stack) -> state`` (a dict holding at
+    least ``"key"``, :func:`state_key` of the Stack it was built for).
+    """
+
+    LIBRARY: ClassVar[str] = ""
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        self._state: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ build (untimed)
+    def setup(self, stack: Stack) -> None:
+        self._state = self._build(stack)
+
+    def _build(self, stack: Stack) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def _current_state(self, stack: Stack) -> dict[str, Any]:
+        """The state for ``stack``'s layout, rebuilt when it changed."""
+        st = self._state
+        if st is None or st["key"] != state_key(stack):
+            st = self._state = self._build(stack)
+        return st
+
+    # ------------------------------------------------------------------ solve (timed)
+    def _command(self, y: Array, stack: Stack, diag: dict[str, float]) -> Command:
+        """The Command of the library's answer ``y``, or a failure when it is non-finite."""
+        if not np.isfinite(y).all():
+            return Command.failure(stack, f"{self.LIBRARY}.solve_ik returned non-finite velocities")
+        return Command.from_y(y, stack.n_arm, diag)
+
+
+def state_key(stack: Stack) -> tuple[Any, ...]:
+    """What a peer method's built state depends on: layout, scene or not, arm columns."""
+    return (layout_key(stack), stack.scene is not None, stack.n_arm)

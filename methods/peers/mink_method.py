@@ -33,49 +33,44 @@ custom task or limit (``diagnostics["stack_only"] = 1``).
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
 
-from bench.contract import Array, Command, Method, Stack
+from bench.contract import Array, Command, Stack
 from bench.params import Param
-from bench.registry import register_method
 from methods.peers._common import (
+    DAMPED_DESCRIPTION,
+    PeerMethod,
     Split,
-    all_sane,
-    barrier_rows,
+    changed_joint_bounds,
     common_params,
-    joint_bounds_from_stack,
-    layout_key,
+    custom_rows,
+    damped_params,
+    frame_task_costs,
     objective_at,
+    register_peer,
+    set_task_rows,
     split_stack,
+    state_key,
     task_gain,
 )
 from methods.peers.mapping import identity_tangent_map, mink_tangent_map
 
 
-@register_method(
+@register_peer(
     "mink",
-    family="IK library (weighted QP)",
+    library="mink",
     description="mink.solve_ik (MuJoCo): frame task, damping task, configuration and "
     "velocity limits, custom hard limits for the other inequalities",
-    requires=("mink",),
-    tags=("compared", "continuity"),
 )
-class MinkMethod(Method):
+class MinkMethod(PeerMethod):
     """The mink library as a method (module docstring)."""
 
+    LIBRARY: ClassVar[str] = "mink"
     PARAMS: ClassVar[tuple[Param, ...]] = common_params(0.95, "mink")
 
-    def __init__(self, **params: Any) -> None:
-        super().__init__(**params)
-        self._state: dict[str, Any] | None = None
-
     # ------------------------------------------------------------------ build (untimed)
-    def setup(self, stack: Stack) -> None:
-        self._state = self._build(stack)
-
     def _build(self, stack: Stack) -> dict[str, Any]:
         import mink
         import mujoco
@@ -85,7 +80,7 @@ class MinkMethod(Method):
 
         p = self.params
         sc = stack.scene
-        st: dict[str, Any] = {"key": (layout_key(stack), sc is not None, stack.n_arm)}
+        st: dict[str, Any] = {"key": state_key(stack)}
         if sc is not None:
             model = parts.load_model(sc.scene_path)
             arm_qadr = [int(model.joint(j).qposadr[0]) for j in sc.arm_joints]
@@ -116,11 +111,8 @@ class MinkMethod(Method):
                 constraints.append(mink.DofFreezingTask(model, dof_indices=frozen))
         tasks: list[Any] = [mink.DampingTask(model, cost=p["damping_cost"])]
         frame_task = None
-        lead = split.ee_position if split.ee_position is not None else split.ee_attitude
+        lead, pos_cost, att_cost = frame_task_costs(split)
         if sc is not None and lead is not None:
-            w = split.weights
-            pos_cost = math.sqrt(w[split.ee_position[0]]) if split.ee_position else 0.0
-            att_cost = math.sqrt(w[split.ee_attitude[0]]) if split.ee_attitude else 0.0
             frame_task = mink.FrameTask(sc.ee_site, "site", pos_cost, att_cost)
             tasks.append(frame_task)
         row_tasks = [parts.StackRowTask(objective_at(stack, pos).name) for pos in split.tasks]
@@ -156,20 +148,15 @@ class MinkMethod(Method):
 
     # ------------------------------------------------------------------ solve (timed)
     def solve(self, stack: Stack) -> Command:
-        st = self._state
-        if st is None or st["key"] != (layout_key(stack), stack.scene is not None, stack.n_arm):
-            st = self._state = self._build(stack)
+        st = self._current_state(stack)
         split: Split = st["split"]
         P: Array = st["P"]
         dt = stack.dt
         sc = stack.scene
-        h, jac, gam = barrier_rows(stack, split.rows)
-        task_rows = []
-        for pos in split.tasks:
-            o = objective_at(stack, pos)
-            task_rows.append((o.value - o.bound, o.jacobian, o.gain, split.weights[pos[0]]))
-        if not all_sane(h, jac, gam, *(a for r in task_rows for a in r[:2])):
+        rows = custom_rows(stack, split)
+        if rows is None:
             return Command.failure(stack, "non-finite or absurd entries in the Stack's rows")
+        h, jac, gam, task_rows = rows
         config = st["config"]
         if sc is not None:
             q = st["q"]
@@ -178,14 +165,11 @@ class MinkMethod(Method):
             q[a : a + 3] = sc.vehicle_position
             q[a + 3 : a + 7] = quat / np.linalg.norm(quat)
             q[st["arm_qadr"]] = sc.q_arm
-            if self.params["joint_bounds"] == "stack":
-                lo, up = joint_bounds_from_stack(stack, split, *st["model_bounds"])
-                old = st["bounds"]
-                if old is None or not (np.array_equal(old[0], lo) and np.array_equal(old[1], up)):
-                    cl = st["config_limit"]
-                    cl.lower[st["arm_qadr"]] = lo
-                    cl.upper[st["arm_qadr"]] = up
-                    st["bounds"] = (lo, up)
+            stack_bounds = self.params["joint_bounds"] == "stack"
+            if stack_bounds and (new := changed_joint_bounds(st, stack, split)) is not None:
+                cl = st["config_limit"]
+                cl.lower[st["arm_qadr"]] = new[0]
+                cl.upper[st["arm_qadr"]] = new[1]
             config.update(q)
             # y from qvel: the linear rows of P are rows of R^T (R = vehicle to world)
             rot = config.data.xmat[st["body_id"]].reshape(3, 3)
@@ -198,8 +182,7 @@ class MinkMethod(Method):
                 st["mat2quat"](wq, np.ascontiguousarray(sc.goal_rotation, dtype=float).ravel())
                 ft.set_target(st["SE3"](wxyz_xyz=np.concatenate((wq, sc.goal_position))))
                 ft.gain = task_gain(objective_at(stack, st["frame_lead"]).gain, dt)
-        for task, (err, jrow, gamma, w) in zip(st["row_tasks"], task_rows, strict=True):
-            task.set_row(err, jrow @ P, math.sqrt(w), task_gain(gamma, dt))
+        set_task_rows(st["row_tasks"], task_rows, P, dt)
         st["rows_limit"].set_rows(h, jac @ P, gam)
         try:
             v_t = st["solve_ik"](
@@ -214,32 +197,13 @@ class MinkMethod(Method):
             )
         except st["errors"] as exc:
             return Command.failure(stack, f"mink.solve_ik: {type(exc).__name__}: {exc}")
-        y: Array = P @ v_t
-        if not np.isfinite(y).all():
-            return Command.failure(stack, "mink.solve_ik returned non-finite velocities")
-        return Command.from_y(y, stack.n_arm, {"stack_only": 0.0 if sc is not None else 1.0})
+        return self._command(P @ v_t, stack, {"stack_only": 0.0 if sc is not None else 1.0})
 
 
-DAMPED_COST = 0.1
-"""DampingTask cost of ``mink.damped``: the smallest of the sweep 1e-3, 1e-2, 1e-1, 0.3
-(paper_sim, 30 s) with no qdot step above 0.5 rad/s after the start (weight 1e-2 on qdot).
-With the default 1e-3 (weight 1e-6, the cost of mink's PostureTask example) the arm's
-redundant direction is nearly free and the solution jumps between the two faces of the
-velocity box (steps of 2 v_max, hundreds of them)."""
-
-
-@register_method(
-    "mink.damped",
-    family="IK library (weighted QP)",
-    description="mink with DampingTask cost 0.1 on the arm (the regularization that removes "
-    "the velocity-box chattering, from a documented sweep)",
-    requires=("mink",),
-    tags=("compared", "continuity"),
-)
+@register_peer("mink.damped", library="mink", description=f"mink {DAMPED_DESCRIPTION}")
 class MinkMethodDamped(MinkMethod):
-    """``mink`` with ``damping_cost = DAMPED_COST`` by default (a registered method rather than
-    a ``register_variant`` so that the sweep, which resolves registered names, runs it)."""
+    """``mink`` with ``damping_cost = DAMPED_COST`` (:mod:`methods.peers._common`) by default
+    (a registered method rather than a ``register_variant`` so that the sweep, which resolves
+    registered names, runs it)."""
 
-    PARAMS: ClassVar[tuple[Param, ...]] = tuple(
-        q.with_default(DAMPED_COST) if q.name == "damping_cost" else q for q in MinkMethod.PARAMS
-    )
+    PARAMS: ClassVar[tuple[Param, ...]] = damped_params(MinkMethod.PARAMS)

@@ -38,39 +38,41 @@ joints whose tangent is ``y``; every objective is then a custom task or barrier
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
 
-from bench.contract import Array, Command, Method, Stack
+from bench.contract import Command, Stack
 from bench.params import Param
-from bench.registry import register_method
 from methods.peers._common import (
+    DAMPED_DESCRIPTION,
+    PeerMethod,
     Split,
-    all_sane,
-    barrier_rows,
+    changed_joint_bounds,
     common_params,
-    joint_bounds_from_stack,
-    layout_key,
+    custom_rows,
+    damped_params,
+    frame_task_costs,
     objective_at,
+    register_peer,
+    set_task_rows,
     split_stack,
+    state_key,
     task_gain,
 )
 from methods.peers.mapping import TangentMap, identity_tangent_map, pink_tangent_map
 
 
-@register_method(
+@register_peer(
     "pink",
-    family="IK library (weighted QP)",
+    library="pink",
     description="pink.solve_ik (pinocchio): frame task, damping task, configuration and "
     "velocity limits, control-barrier functions for the other inequalities",
-    requires=("pink",),
-    tags=("compared", "continuity"),
 )
-class PinkMethod(Method):
+class PinkMethod(PeerMethod):
     """The pink library as a method (module docstring)."""
 
+    LIBRARY: ClassVar[str] = "pink"
     PARAMS: ClassVar[tuple[Param, ...]] = (
         *common_params(0.5, "pink"),
         Param(
@@ -82,14 +84,7 @@ class PinkMethod(Method):
         ),
     )
 
-    def __init__(self, **params: Any) -> None:
-        super().__init__(**params)
-        self._state: dict[str, Any] | None = None
-
     # ------------------------------------------------------------------ build (untimed)
-    def setup(self, stack: Stack) -> None:
-        self._state = self._build(stack)
-
     def _build(self, stack: Stack) -> dict[str, Any]:
         import pink
         import pinocchio as pin
@@ -99,7 +94,7 @@ class PinkMethod(Method):
 
         p = self.params
         sc = stack.scene
-        st: dict[str, Any] = {"key": (layout_key(stack), sc is not None, stack.n_arm)}
+        st: dict[str, Any] = {"key": state_key(stack)}
         if sc is not None:
             model = parts.load_model(sc.model_path)
             arm_idx_q = [model.joints[model.getJointId(j)].idx_q for j in sc.arm_joints]
@@ -123,11 +118,8 @@ class PinkMethod(Method):
         # tasks
         tasks: list[Any] = [pink.tasks.DampingTask(cost=p["damping_cost"])]
         frame_task = None
-        lead = split.ee_position if split.ee_position is not None else split.ee_attitude
+        lead, pos_cost, att_cost = frame_task_costs(split)
         if sc is not None and lead is not None:
-            w = split.weights
-            pos_cost = math.sqrt(w[split.ee_position[0]]) if split.ee_position else 0.0
-            att_cost = math.sqrt(w[split.ee_attitude[0]]) if split.ee_attitude else 0.0
             frame_task = pink.tasks.FrameTask(sc.ee_site, pos_cost, att_cost)
             tasks.append(frame_task)
         row_tasks = [parts.StackRowTask(objective_at(stack, pos).name) for pos in split.tasks]
@@ -202,17 +194,14 @@ class PinkMethod(Method):
         q[3:6] = quat[1:]
         q[6] = quat[0]
         q[st["arm_idx_q"]] = sc.q_arm
-        if self.params["joint_bounds"] == "stack":
-            lo, up = joint_bounds_from_stack(stack, split, *st["model_bounds"])
-            old = st["bounds"]
-            if old is None or not (np.array_equal(old[0], lo) and np.array_equal(old[1], up)):
-                lower = model.lowerPositionLimit
-                upper = model.upperPositionLimit
-                lower[st["arm_idx_q"]] = lo
-                upper[st["arm_idx_q"]] = up
-                model.lowerPositionLimit = lower
-                model.upperPositionLimit = upper
-                st["bounds"] = (lo, up)
+        stack_bounds = self.params["joint_bounds"] == "stack"
+        if stack_bounds and (new := changed_joint_bounds(st, stack, split)) is not None:
+            lower = model.lowerPositionLimit
+            upper = model.upperPositionLimit
+            lower[st["arm_idx_q"]] = new[0]
+            upper[st["arm_idx_q"]] = new[1]
+            model.lowerPositionLimit = lower
+            model.upperPositionLimit = upper
         config.update(q)
         ft = st["frame_task"]
         if ft is not None:
@@ -235,27 +224,21 @@ class PinkMethod(Method):
             st["refresh"](hb)
 
     def solve(self, stack: Stack) -> Command:
-        st = self._state
-        if st is None or st["key"] != (layout_key(stack), stack.scene is not None, stack.n_arm):
-            st = self._state = self._build(stack)
+        st = self._current_state(stack)
         split: Split = st["split"]
         tmap: TangentMap = st["tmap"]
         P = tmap.P
         dt = stack.dt
         sc = stack.scene
         # custom rows first: they carry the Stack's numbers (checked before any solver call)
-        h, jac, gam = barrier_rows(stack, split.rows)
-        task_rows = []
-        for pos in split.tasks:
-            o = objective_at(stack, pos)
-            task_rows.append((o.value - o.bound, o.jacobian, o.gain, split.weights[pos[0]]))
-        if not all_sane(h, jac, gam, *(a for r in task_rows for a in r[:2])):
+        rows = custom_rows(stack, split)
+        if rows is None:
             return Command.failure(stack, "non-finite or absurd entries in the Stack's rows")
+        h, jac, gam, task_rows = rows
         config = st["config"]
         if sc is not None:
             self._update_scene(st, stack, split)
-        for task, (err, jrow, gamma, w) in zip(st["row_tasks"], task_rows, strict=True):
-            task.set_row(err, jrow @ P, math.sqrt(w), task_gain(gamma, dt))
+        set_task_rows(st["row_tasks"], task_rows, P, dt)
         barriers = st["barriers"]
         if h.size:
             rb = st["rows_barrier"]
@@ -276,14 +259,11 @@ class PinkMethod(Method):
             )
         except st["errors"] as exc:
             return Command.failure(stack, f"pink.solve_ik: {type(exc).__name__}: {exc}")
-        y: Array = P @ v_t
-        if not np.isfinite(y).all():
-            return Command.failure(stack, "pink.solve_ik returned non-finite velocities")
         diag = {
             "outside_limits": float(counter.count - before),
             "stack_only": 0.0 if sc is not None else 1.0,
         }
-        return Command.from_y(y, stack.n_arm, diag)
+        return self._command(P @ v_t, stack, diag)
 
 
 def _qp_error() -> type[Exception]:
@@ -292,26 +272,10 @@ def _qp_error() -> type[Exception]:
     return QPError
 
 
-DAMPED_COST = 0.1
-"""DampingTask cost of ``pink.damped``: the smallest of the sweep 1e-3, 1e-2, 1e-1, 0.3
-(paper_sim, 30 s) with no qdot step above 0.5 rad/s after the start (weight 1e-2 on qdot).
-With the default 1e-3 (weight 1e-6, the cost of mink's PostureTask example) the arm's
-redundant direction is nearly free and the solution jumps between the two faces of the
-velocity box (steps of 2 v_max, hundreds of them)."""
-
-
-@register_method(
-    "pink.damped",
-    family="IK library (weighted QP)",
-    description="pink with DampingTask cost 0.1 on the arm (the regularization that removes "
-    "the velocity-box chattering, from a documented sweep)",
-    requires=("pink",),
-    tags=("compared", "continuity"),
-)
+@register_peer("pink.damped", library="pink", description=f"pink {DAMPED_DESCRIPTION}")
 class PinkMethodDamped(PinkMethod):
-    """``pink`` with ``damping_cost = DAMPED_COST`` by default (a registered method rather than
-    a ``register_variant`` so that the sweep, which resolves registered names, runs it)."""
+    """``pink`` with ``damping_cost = DAMPED_COST`` (:mod:`methods.peers._common`) by default
+    (a registered method rather than a ``register_variant`` so that the sweep, which resolves
+    registered names, runs it)."""
 
-    PARAMS: ClassVar[tuple[Param, ...]] = tuple(
-        q.with_default(DAMPED_COST) if q.name == "damping_cost" else q for q in PinkMethod.PARAMS
-    )
+    PARAMS: ClassVar[tuple[Param, ...]] = damped_params(PinkMethod.PARAMS)

@@ -111,7 +111,7 @@ from bench.params import Param
 from bench.registry import register_method, register_variant
 from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, flatten_levels
 from methods.activation.pinv import resolve_pinv_defaults
-from methods.activation.simetti import with_backend
+from methods.activation.simetti import register_numpy_backend
 from methods.options import BACKEND, PINV_OPTIONS
 from methods.set_based._reference import (
     DIAG_KEYS,
@@ -476,13 +476,6 @@ register_variant(
 )
 
 
-@register_method(
-    "set_based.numpy",
-    family="set-based task priority",
-    description="set_based with the readable numpy back-end (reference for the numba kernel)",
-)
+@register_numpy_backend("set_based", "set-based task priority")
 class SetBasedNumpy(SetBased):
-    """:class:`SetBased` with ``backend="numpy"`` by default."""
-
-    PARAMS = with_backend(SET_BASED_PARAMS, "numpy")
-    perf_target_us: ClassVar[float | None] = None
+    """:class:`SetBased` with ``backend="numpy"`` by default (:func:`register_numpy_backend`)."""

@@ -146,6 +146,41 @@ def _spectral_norm(jac, row, m):  # pragma: no cover
 
 
 @njit(cache=True)
+def _input_ok(jac, value) -> bool:  # pragma: no cover
+    """True when every entry of ``jac`` and ``value`` is finite and at most ``HUGE`` in
+    magnitude (the input check of both kernels)."""
+    if not (_all_finite(jac) and _all_finite(value)):
+        return False
+    for v in jac.ravel():
+        if abs(v) > HUGE:
+            return False
+    for v in value:
+        if abs(v) > HUGE:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _row_scale(jac, row, m, scale_code, floor):  # pragma: no cover
+    """The row scaling of the objective on rows ``row .. row + m - 1`` (its rows are divided
+    by it): 1 (``scale_code`` 2, none), else max(norm, ``floor``) with the Frobenius norm
+    (code 1, or a single row) or the spectral norm (code 0)."""
+    c = 1.0
+    if scale_code != 2:
+        if scale_code == 1 or m == 1:
+            n = jac.shape[1]
+            acc = 0.0
+            for i in range(row, row + m):
+                for j in range(n):
+                    acc += jac[i, j] * jac[i, j]
+            norm = math.sqrt(acc)
+        else:
+            norm = _spectral_norm(jac, row, m)
+        c = max(norm, floor)
+    return c
+
+
+@njit(cache=True)
 def _pinv(x, mode, thr, beta, shape, rtol, xp):  # pragma: no cover
     """Pseudo-inverse ``xp`` (n, m) of ``x`` (m, n) from its Gram matrix ``G = x x^T``.
 
@@ -299,17 +334,7 @@ def _prepare_rows(
                     row += 1
                     obj += 1
                     continue
-            c = 1.0
-            if scale_code != 2:
-                if scale_code == 1 or m == 1:
-                    acc = 0.0
-                    for i in range(row, row + m):
-                        for j in range(n):
-                            acc += jac[i, j] * jac[i, j]
-                    norm = math.sqrt(acc)
-                else:
-                    norm = _spectral_norm(jac, row, m)
-                c = max(norm, floor)
+            c = _row_scale(jac, row, m, scale_code, floor)
             for i in range(row, row + m):
                 for j in range(n):
                     js[i, j] = jac[i, j] / c
@@ -713,14 +738,8 @@ def set_based_kernel(
     a level not in it). Returns 0, or -1 on non-finite
     input, 1 on a non-finite intermediate.
     """
-    if not (_all_finite(jac) and _all_finite(value)):
+    if not _input_ok(jac, value):
         return -1
-    for v in jac.ravel():
-        if abs(v) > HUGE:
-            return -1
-    for v in value:
-        if abs(v) > HUGE:
-            return -1
     inner = codes[0]
     selection = codes[1]
     ref_code = codes[2]
@@ -994,14 +1013,8 @@ def idv_kernel(
     singular (I4) solved by least squares]. Returns 0, -1 on non-finite or huge input,
     1 on a non-finite result.
     """
-    if not (_all_finite(jac) and _all_finite(value)):
+    if not _input_ok(jac, value):
         return -1
-    for v in jac.ravel():
-        if abs(v) > HUGE:
-            return -1
-    for v in value:
-        if abs(v) > HUGE:
-            return -1
     act_code = codes[0]
     ref_code = codes[1]
     shape = codes[2]
@@ -1037,17 +1050,7 @@ def idv_kernel(
             for i in range(row, row + m):
                 alpha[i] = h
             if h > 0.0:
-                c = 1.0
-                if scale_code != 2:
-                    if scale_code == 1 or m == 1:
-                        acc = 0.0
-                        for i in range(row, row + m):
-                            for a in range(n):
-                                acc += jac[i, a] * jac[i, a]
-                        norm = math.sqrt(acc)
-                    else:
-                        norm = _spectral_norm(jac, row, m)
-                    c = max(norm, floor)
+                c = _row_scale(jac, row, m, scale_code, floor)
                 for i in range(row, row + m):
                     for a in range(n):
                         jf[nf, a] = jac[i, a] / c
