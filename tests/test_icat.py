@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from test_simetti import RNG_SPECS, lexicographic_reference
 
 from bench.contract import Level, Objective, Stack
 from bench.params import ParamError
@@ -29,15 +30,7 @@ DEFAULTS = {p.name: p.default for p in ICAT_PARAMS}
 EXACT = {"singular_damping": 0.0, "saturation": False}  # no regularization, no budget
 
 SPECS = [
-    paper_like_specs(),
-    [LevelSpec(4, rank=2), LevelSpec(6, rank=3, kind="mixed"), LevelSpec(3, rank=0), LevelSpec(5)],
-    [
-        LevelSpec(3),
-        LevelSpec(3, conflict_with=0),
-        LevelSpec(2, kind="lower", conflict_with=0, activation="active"),
-        LevelSpec(3, kind="mixed", activation="band"),
-        LevelSpec(12, rank=11),
-    ],
+    *RNG_SPECS,
     [
         LevelSpec(3, kind="mixed", activation="band", columns="arm"),
         LevelSpec(2, kind="upper", activation="band", columns="vehicle"),
@@ -51,19 +44,6 @@ SPECS = [
 def _stack(seed: int, **kw) -> Stack:
     st = random_stack(np.random.default_rng(seed), SPECS[seed % len(SPECS)])
     return dataclasses.replace(st, **kw) if kw else st
-
-
-def lexicographic_reference(stack: Stack) -> np.ndarray:
-    """Exact lexicographic least squares of equality levels (Siciliano-Slotine recursion)."""
-    y = np.zeros(stack.n)
-    null = np.eye(stack.n)
-    for lv in stack.levels:
-        jac = lv.jacobian
-        rate = np.concatenate([-o.gain * (o.value - o.bound) for o in lv.objectives])
-        x_pinv = np.linalg.pinv(jac @ null, rcond=1e-10)
-        y = y + x_pinv @ (rate - jac @ y)
-        null = null - x_pinv @ (jac @ null)
-    return y
 
 
 # --- the pseudo-inverse -------------------------------------------------------------------

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_simetti import exact_recursion
 
 from bench.contract import Level, Objective, Stack
 from bench.testing import LevelSpec, paper_like_specs, random_stack
@@ -30,18 +31,6 @@ TRANSITION_SPECS = [
 ]
 
 
-def _exact_reference(levels, n):
-    y = np.zeros(n)
-    null = np.eye(n)
-    for lv in levels:
-        jac = lv.jacobian
-        rate = np.concatenate([-o.gain * (o.value - o.bound) for o in lv.objectives])
-        xp = np.linalg.pinv(jac @ null, rcond=1e-10)
-        y = y + xp @ (rate - jac @ y)
-        null = null - xp @ (jac @ null)
-    return y
-
-
 @pytest.mark.parametrize("seed", range(8))
 def test_matches_the_exact_hierarchy_when_every_inequality_is_inactive(seed):
     rng = np.random.default_rng(seed)
@@ -56,7 +45,7 @@ def test_matches_the_exact_hierarchy_when_every_inequality_is_inactive(seed):
     # inequalities beyond their bands, interleaved with the equality levels
     levels = (ineq.levels[0], eq.levels[0], ineq.levels[1], *eq.levels[1:])
     st = dataclasses.replace(eq, levels=levels)
-    ref = _exact_reference(eq.levels, st.n)
+    ref = exact_recursion(eq.levels, st.n)
     for backend in ("numba", "numpy"):
         cmd = IDV(backend=backend, **EXACT).solve(st)
         np.testing.assert_allclose(cmd.y, ref, atol=1e-8)
@@ -75,7 +64,7 @@ def test_fully_active_inequalities_are_ordinary_tasks():
     # the reference rate of eq. (16) toward the activation start: -2 (1.05 - 0.8)
     assert cmd.y[1] == pytest.approx(-2.0 * 0.25)
     as_task = Objective("q2", "equality", [1.05 - 0.8], row, gain=2.0)
-    ref = _exact_reference((Level("limit", (as_task,)), *eq.levels), st.n)
+    ref = exact_recursion((Level("limit", (as_task,)), *eq.levels), st.n)
     np.testing.assert_allclose(cmd.y, ref, atol=1e-8)
 
 
@@ -93,13 +82,13 @@ def test_one_row_in_transition_blends_the_hierarchies_with_and_without_it():
     method = IDV(**EXACT)
     h = method.solve(st).diagnostics["alpha/sweep"]
     assert 0.0 < h < 1.0
-    without = _exact_reference(st.levels[1:], st.n)
+    without = exact_recursion(st.levels[1:], st.n)
     o = st.levels[0].objectives[0]
     rate = o.gain * (o.bound + o.band - o.value)  # eq. (16) toward the activation start
     active = Level(
         "ineq", (Objective("sweep", "equality", -rate / o.gain, o.jacobian, gain=o.gain),)
     )
-    with_it = _exact_reference((active, *st.levels[1:]), st.n)
+    with_it = exact_recursion((active, *st.levels[1:]), st.n)
     np.testing.assert_allclose(method.solve(st).y, h * with_it + (1 - h) * without, atol=1e-8)
 
 

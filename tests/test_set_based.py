@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_simetti import exact_recursion
 
 from bench.contract import Level, Objective, Stack
 from bench.params import ParamError
@@ -175,19 +176,6 @@ def test_fewest_frozen_stops_at_the_first_valid_mode():
         assert first["mode_cap_hit"] == 0.0
 
 
-def _exact_reference(levels, n):
-    """Lexicographic least squares with exact pseudo-inverses (the exact recursion)."""
-    y = np.zeros(n)
-    null = np.eye(n)
-    for lv in levels:
-        jac = lv.jacobian
-        rate = np.concatenate([-o.gain * (o.value - o.bound) for o in lv.objectives])
-        xp = np.linalg.pinv(jac @ null, rcond=1e-10)
-        y = y + xp @ (rate - jac @ y)
-        null = null - xp @ (jac @ null)
-    return y
-
-
 def _equality_stack(seed):
     rng = np.random.default_rng(seed)
     sizes = rng.choice([1, 2, 3], size=int(rng.integers(2, 5)))
@@ -197,7 +185,7 @@ def _equality_stack(seed):
 @pytest.mark.parametrize("seed", range(10))
 def test_equality_only_stacks_match_the_exact_recursion(seed):
     st = _equality_stack(seed)
-    ref = _exact_reference(st.levels, st.n)
+    ref = exact_recursion(st.levels, st.n)
     for backend in ("numba", "numpy"):
         cmd = SetBased(
             recursion="exact", singular_threshold=0.01, vehicle_weight=1.0, backend=backend
@@ -249,7 +237,7 @@ def test_srmtp_equals_the_exact_recursion_on_orthogonal_levels():
             Level(f"L{i}", (Objective(f"e{i}", "equality", rng.standard_normal(b - a), q[a:b]),))
         )
     st = Stack(tuple(levels), n_arm=7, n_vehicle=4, dt=0.01)
-    ref = _exact_reference(st.levels, st.n)
+    ref = exact_recursion(st.levels, st.n)
     cmd = SetBased(dls_damping=1e-12, vehicle_weight=1.0).solve(st)
     np.testing.assert_allclose(cmd.y, ref, atol=1e-9)
 

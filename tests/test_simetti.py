@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
@@ -28,10 +29,16 @@ RNG_SPECS = [
 
 
 def lexicographic_reference(stack: Stack) -> np.ndarray:
-    """Exact lexicographic least squares of equality levels (exact pinv, exact projectors)."""
-    y = np.zeros(stack.n)
-    null = np.eye(stack.n)
-    for lv in stack.levels:
+    """Exact lexicographic least squares of the Stack's equality levels."""
+    return exact_recursion(stack.levels, stack.n)
+
+
+def exact_recursion(levels: Sequence[Level], n: int) -> np.ndarray:
+    """Exact lexicographic least squares of equality ``levels`` on ``n`` columns (exact pinv,
+    exact projectors: the Siciliano-Slotine recursion)."""
+    y = np.zeros(n)
+    null = np.eye(n)
+    for lv in levels:
         jac = lv.jacobian
         rate = np.concatenate([-o.gain * (o.value - o.bound) for o in lv.objectives])
         x_pinv = np.linalg.pinv(jac @ null, rcond=1e-10)
