@@ -1,5 +1,6 @@
 """What the pink and mink methods share: parameters, the split of a Stack into library
-mechanisms and custom rows, the priority weights.
+mechanisms and custom rows, the priority weights, and the frame of the method
+(:class:`PeerMethod`, :func:`register_peer`, the per-tick custom rows and joint bounds).
 
 No pink or mink import here (the package must import without the extra).
 
@@ -296,7 +297,7 @@ the arm's redundant direction is nearly free and the solution jumps between the 
 the velocity box (steps of 2 v_max, hundreds of them)."""
 
 DAMPED_DESCRIPTION = (
-    "with DampingTask cost 0.1 on the arm (the regularization that removes "
+    f"with DampingTask cost {DAMPED_COST:g} on the arm (the regularization that removes "
     "the velocity-box chattering, from a documented sweep)"
 )
 
