@@ -88,7 +88,7 @@ import numpy as np
 from bench.contract import Level, Objective, Stack
 from bench.params import Param
 from bench.registry import register_method, register_variant
-from methods.activation.simetti import with_backend
+from methods.activation.simetti import register_numpy_backend
 from methods.set_based import PINV_PARAMS, SET_TASK_PARAMS, SetTaskMethod
 from methods.set_based._reference import SELECTIONS
 
@@ -295,13 +295,6 @@ register_variant(
 )
 
 
-@register_method(
-    "sns.numpy",
-    family="saturation in the null space",
-    description="sns with the readable numpy back-end (reference for the numba kernel)",
-)
+@register_numpy_backend("sns", "saturation in the null space")
 class SNSNumpy(SNS):
     """:class:`SNS` with ``backend="numpy"`` by default."""
-
-    PARAMS = with_backend(SNS_PARAMS, "numpy")
-    perf_target_us: ClassVar[float | None] = None
