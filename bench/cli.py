@@ -57,8 +57,10 @@ def _cmd_list(args: argparse.Namespace) -> int:
         from bench.registry import suites
         from bench.sweep import SweepConfig, SweepError, plan, suite_methods, suite_scenarios
 
-        print(f"{'suite':<11} {'seeds':>5} {'runs':>5}  {'time, 2 workers':<16} description")
-        for n, su in suites().items():
+        found_suites = suites()
+        w = max([len(n) for n in found_suites] + [5])
+        print(f"{'suite':<{w}} {'seeds':>5} {'runs':>5}  {'time, 2 workers':<16} description")
+        for n, su in found_suites.items():
             scen = suite_scenarios(su)
             meth = suite_methods(su)
             try:
@@ -67,7 +69,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
             except SweepError as exc:
                 specs, est = [], f"(cannot plan: {exc})"
             print(
-                f"{n:<11} {su.seeds:>5} {len(specs):>5}  {est:<16} {su.description}: "
+                f"{n:<{w}} {su.seeds:>5} {len(specs):>5}  {est:<16} {su.description}: "
                 f"{', '.join(scen)} x {len(meth)} methods"
             )
     return 0

@@ -287,6 +287,7 @@ def _world_has_health() -> bool:
 @pytest.mark.xfail(
     not _world_has_health(), reason="needs World.health() (physical plausibility)", strict=False
 )
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # 1e300 squared
 def test_a_method_commanding_1e300_rad_s_fails_naming_the_plausibility_check():
     from bench.runner import RunSpec, run
 
