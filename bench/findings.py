@@ -47,7 +47,7 @@ def _g(x: float) -> str:
 def step_ratios(table: pd.DataFrame) -> pd.DataFrame:
     """Per method: largest qdot step at the slowest and fastest continuity rate, and ratio."""
     cols = ["method", "slow_rate", "fast_rate", "slow_step", "fast_step", "ratio"]
-    if table.empty or "control_rate" not in table:
+    if table.empty or not {"control_rate", "max_jump_qdot", "status"} <= set(table.columns):
         return pd.DataFrame(columns=cols)
     c = table[table["scenario"].astype(str).str.startswith("continuity_")]
     c = c[c["status"] == "ok"]
@@ -76,11 +76,13 @@ def _mechanism(table: pd.DataFrame, method: str, rate: float) -> str:
         entries = json.loads(str(g.iloc[0]["jump_anatomy"]))
     except (TypeError, ValueError):
         entries = []
-    if not entries:
+    e: dict[str, Any] = entries[0] if isinstance(entries, list) and entries else {}
+    nums = (e.get("step_qdot"), e.get("time")) if isinstance(e, dict) else (None,)
+    if not all(isinstance(x, int | float) for x in nums) or "joint" not in e:
         return f"`{method}`: no anatomy recorded"
-    e: dict[str, Any] = entries[0]
     bands = e.get("status_changes") or []
     growth = e.get("lipschitz_growth")
+    growth = growth if isinstance(growth, int | float) else None
     what = (
         "the solver's answer itself jumps (Lipschitz growth "
         if growth is not None and math.isfinite(growth) and growth > 0.5
@@ -127,7 +129,9 @@ def _goal_sentence(table: pd.DataFrame) -> str:
     if p.empty or "success" not in p:
         return ""
     n = p["scenario"].nunique()
-    per = p.groupby("method")["success"].apply(lambda s: int((s.astype(float) >= 1.0).sum()))
+    per = p.groupby("method")["success"].apply(
+        lambda s: int((pd.to_numeric(s, errors="coerce") >= 1.0).sum())
+    )
     groups = [
         f"{k} of {n}: {_names(sorted(per[per == k].index))}"
         for k in range(n, -1, -1)
@@ -190,8 +194,9 @@ def _cost_sentence(table: pd.DataFrame, root: Path) -> str:
 
 
 def findings_section(table: pd.DataFrame, root: Path, figs: dict[str, Any]) -> str:
-    """The "Findings" section placed first in the report (empty for an empty table)."""
-    if table.empty:
+    """The "Findings" section placed first in the report (empty for an empty table, or one
+    without statuses)."""
+    if table.empty or "status" not in table:
         return ""
     sentences = [
         s

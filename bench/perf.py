@@ -386,12 +386,30 @@ def format_cost_table(cc: dict[str, Any]) -> str:
 SECTIONS = ("methods", "stack", "world", "run", "cost")
 
 
-def _checked_names(methods: str, json_path: str, timed: bool) -> list[str]:
-    """The ``--methods`` names, each constructed once (when timed), and the ``--json``
-    file checked for writability, before anything is timed (OptionError otherwise)."""
+def split_names(text: str) -> list[str]:
+    """Comma-separated method names; commas inside ``name[key=value, ...]`` stay."""
+    names, depth, cur = [], 0, ""
+    for ch in text:
+        depth += (ch == "[") - (ch == "]")
+        if ch == "," and depth <= 0:
+            names.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    return [n for n in [*names, cur.strip()] if n]
+
+
+def _checked_names(methods: str | None, json_path: str, timed: bool) -> list[str]:
+    """The ``--methods`` names (all when not given), each constructed once (when timed), and
+    the ``--json`` file checked for writability, before anything is timed (OptionError)."""
     if json_path:
         check_out_file(json_path, "--json")
-    names = [n.strip() for n in methods.split(",") if n.strip()] or registry.method_names()
+    names = registry.method_names() if methods is None else split_names(methods)
+    if not names:
+        raise OptionError("--methods is empty; name at least one (python -m bench list methods)")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise OptionError(f"--methods: {twice[0]!r} is selected twice; name each method once")
     for n in names if timed else ():
         try:
             registry.resolve_method(n).make()
@@ -404,7 +422,7 @@ def _checked_names(methods: str, json_path: str, timed: bool) -> list[str]:
 
 def _parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog="python -m bench perf", description=__doc__.splitlines()[0])
-    ap.add_argument("--methods", default="", help="comma-separated names (default: all)")
+    ap.add_argument("--methods", help="comma-separated names (default: all)")
     ap.add_argument(
         "--repeats", type=option_type("perf.repeats"), default=2000, help="in [1, 1000000]"
     )
@@ -439,7 +457,7 @@ def main(argv: Sequence[str] | None = None, stack: Stack | None = None) -> dict[
         ap.error(f"unknown section(s) {bad}; valid: {', '.join(SECTIONS)}")
     if not sections:
         ap.error(f"--sections is empty; valid: {', '.join(SECTIONS)}")
-    names = _checked_names(args.methods, args.json, "methods" in sections)
+    names = _checked_names(args.methods, args.json, bool({"methods", "cost"} & set(sections)))
     out: dict[str, Any] = {}
     if "methods" in sections:
         st = (
@@ -481,7 +499,6 @@ def main(argv: Sequence[str] | None = None, stack: Stack | None = None) -> dict[
             f"(target <= {r['target_tick_us']:g} us)"
         )
     if "cost" in sections:
-        names = [n for n in args.methods.split(",") if n] or registry.method_names()
         out["cost"] = cc = cost_curves(names, max(20, args.repeats // 10))
         print("== cost curves: solve time against levels (11 columns) and columns (10 levels)")
         print(format_cost_table(cc))

@@ -23,6 +23,7 @@ missing, is listed as unavailable with the reason; the other methods keep workin
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import importlib.metadata
 import importlib.util
@@ -323,8 +324,10 @@ def load_method(spec: str) -> type[Method]:
         return _load_spec(spec)
     methods = registered()
     if spec not in methods:
-        avail = ", ".join(methods) or "(none)"
-        msg = f"{spec!r} is not a method; available: {avail}"
+        names = sorted({*methods, *_VARIANTS})
+        close = difflib.get_close_matches(spec, names, n=3, cutoff=0.75)
+        hint = f"did you mean {' or '.join(map(repr, close))}? " if close else ""
+        msg = f"{spec!r} is not a method; {hint}available: {', '.join(names) or '(none)'}"
         if _BROKEN:
             msg += "; failed to import: " + ", ".join(_BROKEN)
         raise UnknownMethodError(msg)
@@ -411,7 +414,12 @@ def parse_inline(spec: str) -> tuple[str, dict[str, Any]]:
     import tomllib
 
     spec = spec.strip()
-    if not spec.endswith("]") or "[" not in spec:
+    if ("[" in spec) != spec.endswith("]"):
+        raise UnknownMethodError(
+            f"method spec {spec!r}: unbalanced brackets; write name[key=value, ...] with TOML "
+            'literals (text in quotes: simetti[row_scaling="none"])'
+        )
+    if "[" not in spec:
         return spec, {}
     name, _, body = spec[:-1].partition("[")
     name = name.strip()
@@ -422,7 +430,7 @@ def parse_inline(spec: str) -> tuple[str, dict[str, Any]]:
     except tomllib.TOMLDecodeError as exc:
         raise UnknownMethodError(
             f"method spec {spec!r}: parameters must be key = TOML literal pairs separated "
-            f"by commas ({exc})"
+            f'by commas, text in quotes (name[key="text"]) ({exc})'
         ) from None
     return name, dict(table)
 

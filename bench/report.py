@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -506,6 +507,19 @@ def cost_section(root: Path) -> str:
     )
 
 
+def _plugin_sections(root: Path, table: pd.DataFrame) -> list[str]:
+    """The registered sections; one that fails on this table (older columns) is a note."""
+    out = []
+    for name, section in registry.report_sections().items():
+        try:
+            out.append(section(root, table))
+        except (KeyError, ValueError, TypeError, IndexError, ArithmeticError) as exc:
+            why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            print(f"warning: report section {name!r} left out: {why}", file=sys.stderr)
+            out.append(f"_Section {name!r} left out: this folder's table lacks it ({why})._\n")
+    return out
+
+
 def write_report(root: str | Path, figures: str = "paper") -> Path:
     """(Re)generate ``report.md`` and the figures of a results folder."""
     root = Path(root)
@@ -521,17 +535,15 @@ def write_report(root: str | Path, figures: str = "paper") -> Path:
     parts.append(_meta_section(meta))
     if table.empty:
         parts.append("\nNo runs in this folder.\n")
-        path = root / "report.md"
-        path.write_text("\n".join(parts))
-        return path
+        (root / "report.md").write_text("\n".join(parts))
+        return root / "report.md"
     suites = ", ".join(sorted(table["suite"].unique()))
     parts.append(
         f"- suites: {suites}; runs: {len(table)}; ok: {int((table['status'] == 'ok').sum())}\n"
     )
     parts.append("## Methods\n")
     parts.append(md_table(_methods_table(sorted(table["method"].unique()))))
-    for section in registry.report_sections().values():
-        parts.append(section(root, table))
+    parts.extend(_plugin_sections(root, table))
     parts.append("## Summary scores\n")
     parts.append(
         "Shifted geometric mean over all runs of each method, normalized so the best method is "

@@ -21,6 +21,48 @@ from typing import Any
 MARK = "<!-- speed-table -->"
 
 
+REQUIRED: dict[str, tuple[str, ...]] = {
+    "methods": ("name", "median_us", "p99_us", "ratio_to_reference"),
+    "stack": ("median_us", "p99_us"),
+    "world": ("wall_s", "rtf"),
+    "run": ("scenario", "method", "wall_s", "world_s", "build_s", "solve_s", "harness_overhead"),
+}
+"""Keys each section must hold (the others are optional); ``methods`` is a list of them."""
+
+TEXT_KEYS = ("name", "scenario", "method")
+"""The required keys that hold text; the others hold numbers."""
+
+
+class PerfFileError(ValueError):
+    """A perf.json that is not the output of ``python -m bench perf --json``."""
+
+
+def check_perf(perf: Any) -> dict[str, Any]:
+    """``perf`` when it has the schema above, else PerfFileError naming the first fault."""
+    if not isinstance(perf, dict):
+        raise PerfFileError(f"holds {type(perf).__name__}, not an object with {list(REQUIRED)}")
+    if not any(perf.get(k) for k in REQUIRED):
+        raise PerfFileError(f"has none of the sections {list(REQUIRED)}")
+    for sec, keys in REQUIRED.items():
+        val = perf.get(sec)
+        if not val:
+            continue
+        rows = val if sec == "methods" else [val]
+        if not isinstance(rows, list):
+            raise PerfFileError(f"{sec} is {type(val).__name__}, expected a list of objects")
+        for i, r in enumerate(rows):
+            where = f"{sec}[{i}]" if sec == "methods" else sec
+            if not isinstance(r, dict):
+                raise PerfFileError(f"{where} is {type(r).__name__}, expected an object")
+            missing = [k for k in keys if k not in r]
+            if missing:
+                raise PerfFileError(f"{where} lacks {missing}; expected keys {list(keys)}")
+            bad = [k for k in keys if k not in TEXT_KEYS and not isinstance(r[k], int | float)]
+            if bad:
+                raise PerfFileError(f"{where}: {bad} must be numbers, got {[r[k] for k in bad]}")
+    return perf
+
+
 def _f(x: Any, digits: int = 1) -> str:
     return "-" if x is None else f"{float(x):.{digits}f}"
 
@@ -83,12 +125,21 @@ def readme_block(text: str) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     path = Path(args[0] if args else "results/perf.json")
+    if len(args) > 1:
+        print("error: bench.speed_table takes one perf.json file", file=sys.stderr)
+        return 2
     try:
         perf = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
-        print(f"bench.speed_table: cannot read {path}: {exc}", file=sys.stderr)
+        print(f"error: bench.speed_table: cannot read {path}: {exc}", file=sys.stderr)
         return 2
-    print(speed_markdown(perf), end="")
+    try:
+        text = speed_markdown(check_perf(perf))
+    except PerfFileError as exc:
+        print(f"error: bench.speed_table: {path} {exc} (write it with `python -m bench perf "
+              "--json FILE`)", file=sys.stderr)  # fmt: skip
+        return 2
+    print(text, end="")
     return 0
 
 

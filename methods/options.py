@@ -56,6 +56,11 @@ BACKEND = Param(
     choices=("numba", "numpy"),
 )
 
+SINGULAR_MAX = 1e6
+"""Upper bound of ``singular_threshold`` and ``singular_damping``: far above any useful
+value (the rows' singular values are about 1 when scaled, a few units when raw), and below
+where their squares overflow in the kernels (about 1e154; idv's kernel then raised)."""
+
 PINV_OPTIONS: tuple[Param, ...] = (
     Param(
         "singular_threshold",
@@ -64,6 +69,7 @@ PINV_OPTIONS: tuple[Param, ...] = (
         "the row's unit]; None: 0.3 with a row scaling, 0.05 without",
         low=0.0,
         low_open=True,
+        high=SINGULAR_MAX,
         none_ok=True,
     ),
     Param(
@@ -73,6 +79,7 @@ PINV_OPTIONS: tuple[Param, ...] = (
         "with a row scaling, 0.01 without",
         low=0.0,
         low_open=True,
+        high=SINGULAR_MAX,
         none_ok=True,
     ),
     Param(

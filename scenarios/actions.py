@@ -28,6 +28,7 @@ level of its own named in ``vehicle_targets``, inserted in the centralized order
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -44,6 +45,37 @@ TRIGGER_KINDS: tuple[str, ...] = ("time", "elapsed", "below", "never")
 
 class ActionError(ValueError):
     """An invalid action schedule (the message names the valid options)."""
+
+
+def _number(x: Any, what: str) -> float:
+    """``x`` as a float, or ActionError naming ``what`` (a boolean or text is no number)."""
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise ActionError(f"{what} must be a number, got {x!r}")
+    return float(x)
+
+
+def _names(x: Any, what: str) -> tuple[str, ...]:
+    """``x`` as a tuple of distinct non-empty names, or ActionError naming ``what``."""
+    if isinstance(x, str) or not isinstance(x, Sequence):
+        raise ActionError(f"{what} must be a list of names, got {x!r}")
+    bad = [n for n in x if not (isinstance(n, str) and n)]
+    if bad:
+        raise ActionError(f"{what}: {bad} are not names (non-empty text)")
+    dup = sorted({n for n in x if list(x).count(n) > 1})
+    if dup:
+        raise ActionError(f"{what}: {dup} named twice")
+    return tuple(x)
+
+
+def _pairs(below: Any) -> tuple[tuple[str, float], ...]:
+    """``below`` as (objective name, threshold) pairs, or ActionError."""
+    if isinstance(below, str | Mapping) or not isinstance(below, Sequence):
+        raise ActionError(f"trigger 'below': expected (objective, threshold) pairs, got {below!r}")
+    for item in below:
+        if isinstance(item, str) or not (isinstance(item, Sequence) and len(item) == 2):
+            raise ActionError(f"trigger 'below': {item!r} is not an (objective, threshold) pair")
+    _names([n for n, _ in below], "trigger 'below' objectives")
+    return tuple((n, _number(x, f"trigger 'below' on {n!r}: threshold")) for n, x in below)
 
 
 @dataclass(frozen=True)
@@ -64,7 +96,12 @@ class Trigger:
     def __post_init__(self) -> None:
         if self.kind not in TRIGGER_KINDS:
             raise ActionError(f"trigger kind {self.kind!r} is not one of {list(TRIGGER_KINDS)}")
-        object.__setattr__(self, "below", tuple((str(n), float(x)) for n, x in self.below))
+        object.__setattr__(self, "value", _number(self.value, f"trigger {self.kind!r}: value"))
+        object.__setattr__(self, "below", _pairs(self.below))
+        if self.kind != "below" and self.below:
+            raise ActionError(f"trigger {self.kind!r} takes no 'below' pairs (kind 'below' does)")
+        if self.kind in ("below", "never") and self.value != 0.0:
+            raise ActionError(f"trigger {self.kind!r} takes no value (kinds 'time', 'elapsed' do)")
         if self.kind in ("time", "elapsed") and not (
             math.isfinite(self.value) and self.value >= 0.0
         ):
@@ -105,9 +142,13 @@ class Action:
     timeout: float = math.inf
 
     def __post_init__(self) -> None:
-        if isinstance(self.levels, str):
-            raise ActionError(f"action {self.name!r}: levels must be a list, got {self.levels!r}")
-        object.__setattr__(self, "levels", tuple(self.levels))
+        if not (isinstance(self.name, str) and self.name):
+            raise ActionError(f"action name must be non-empty text, got {self.name!r}")
+        object.__setattr__(self, "levels", _names(self.levels, f"action {self.name!r}: levels"))
+        if not isinstance(self.done, Trigger):
+            raise ActionError(f"action {self.name!r}: done must be a Trigger, got {self.done!r}")
+        timeout = _number(self.timeout, f"action {self.name!r}: timeout")
+        object.__setattr__(self, "timeout", timeout)
         if not (self.timeout > 0.0):
             raise ActionError(f"action {self.name!r}: timeout must be > 0 [s], got {self.timeout}")
 
@@ -128,18 +169,33 @@ class ActionSchedule:
     vehicle_gain: float = 0.5
 
     def __post_init__(self) -> None:
+        if isinstance(self.actions, str) or not isinstance(self.actions, Sequence):
+            raise ActionError(f"actions must be a list of Action, got {self.actions!r}")
         object.__setattr__(self, "actions", tuple(self.actions))
-        targets = {str(k): tuple(float(c) for c in v) for k, v in self.vehicle_targets.items()}
+        bad = [a for a in self.actions if not isinstance(a, Action)]
+        if bad:
+            raise ActionError(f"actions must be Action objects, got {bad[0]!r}")
+        if not isinstance(self.vehicle_targets, Mapping):
+            raise ActionError(
+                f"vehicle_targets must map names to offsets [m], got {self.vehicle_targets!r}"
+            )
+        targets: dict[str, tuple[float, ...]] = {}
+        for k, v in self.vehicle_targets.items():
+            if isinstance(v, str) or not isinstance(v, Sequence):
+                raise ActionError(f"vehicle target {k!r}: expected 3 finite numbers, got {v!r}")
+            targets[str(k)] = tuple(_number(c, f"vehicle target {k!r}") for c in v)
         object.__setattr__(self, "vehicle_targets", targets)
+        gain = _number(self.vehicle_gain, "vehicle_gain")
+        object.__setattr__(self, "vehicle_gain", gain)
         if not self.actions:
             raise ActionError("an action schedule needs at least one action")
         names = [a.name for a in self.actions]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ActionError(f"duplicate action names {dup}")
-        for k, v in targets.items():
-            if len(v) != 3 or not all(math.isfinite(c) for c in v):
-                raise ActionError(f"vehicle target {k!r}: expected 3 finite numbers, got {v}")
+        for k, off in targets.items():
+            if len(off) != 3 or not all(math.isfinite(c) for c in off):
+                raise ActionError(f"vehicle target {k!r}: expected 3 finite numbers, got {off}")
         if not (math.isfinite(self.vehicle_gain) and self.vehicle_gain >= 0.0):
             raise ActionError(f"vehicle_gain must be >= 0 [1/s], got {self.vehicle_gain}")
 

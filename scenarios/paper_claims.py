@@ -112,7 +112,7 @@ def _claims_for(r: pd.Series, method: str, table: pd.DataFrame) -> list[tuple[st
         f"updates, {_get(r, 'max_jump_qdot_other_ticks'):.2e} elsewhere; largest v step "
         f"{_get(r, 'max_jump_v'):.2e} m/s"
     )
-    if len(c) >= 2:
+    if len(c) >= 2 and "control_rate" in c:
         g = c.groupby("control_rate")["max_jump_qdot"].max()
         expo = continuity_exponent(1.0 / g.index.to_numpy(dtype=float), g.to_numpy(dtype=float))
         rows.append(
