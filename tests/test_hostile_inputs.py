@@ -357,3 +357,22 @@ def test_a_report_section_that_fails_is_left_out_with_a_warning(
 
 def _no_figures(root: Path, table: pd.DataFrame, figures: str = "paper") -> dict[str, object]:
     return {"paper": {}, "compare": {}, "violation_vs_jump": "figures/none.png"}
+
+
+def test_the_commands_give_one_line_from_a_fresh_interpreter(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    bad = tmp_path / "perf.json"
+    bad.write_text("[]")
+    for argv, match in (
+        (["bench.speed_table", str(bad)], r"holds list, not an object"),
+        (["bench", *RUN, "--methods", "hqp_daqp.dampd", "--out", str(tmp_path / "o")], "mean"),
+    ):
+        res = subprocess.run(
+            [sys.executable, "-m", *argv], capture_output=True, text=True, env=env, timeout=60
+        )
+        assert res.returncode == 2 and re.search(match, _one_line(res.stderr)), res.stderr
+    assert not (tmp_path / "o").exists()
