@@ -31,3 +31,22 @@ def test_section_lists_each_library_beside_weighted_qp_with_ratios():
 def test_section_is_empty_without_both_sides():
     t = pd.DataFrame([_row("pink", FAMILY, "pool", success=1.0, solve_median_us=1.0)])
     assert ik_libraries_section(".", t) == ""
+
+
+def test_the_section_reads_a_table_without_the_timing_column():
+    """A results table of only the key columns and success: the rows, no ratio column."""
+    import pandas as pd
+
+    from methods.peers.comparison import ik_libraries_section
+
+    t = pd.DataFrame(
+        {
+            "method": ["weighted_qp", "pink"],
+            "family": ["weighted QP", "IK library (weighted QP)"],
+            "status": ["ok", "ok"],
+            "scenario": ["paper_sim", "paper_sim"],
+            "success": [True, False],
+        }
+    )
+    text = ik_libraries_section(".", t)
+    assert "| pink | 0 |" in text and "solve /" not in text

@@ -71,7 +71,8 @@ def ik_libraries_section(root: str | Path, table: pd.DataFrame) -> str:
             if col in gs:
                 agg[label] = gs.groupby("method")[col].agg(how)
         frame = pd.DataFrame(agg)
-        ref = frame.loc[IMITATION, "solve median [us]"] if IMITATION in frame.index else None
+        timed = IMITATION in frame.index and "solve median [us]" in frame
+        ref = frame.loc[IMITATION, "solve median [us]"] if timed else None
         if ref:
             frame[f"solve / {IMITATION}"] = frame["solve median [us]"] / ref
         out.append(f"### {scen}\n")
