@@ -19,7 +19,14 @@ import pytest
 from bench.registry import available_names, make_method
 from bench.testing import paper_like_specs, random_stack
 
-NOT_REPRODUCIBLE = frozenset({"cascade_qp.proxsuite", "cascade_qp", "cascade_qp.proxsuite.damped"})
+NOT_REPRODUCIBLE = frozenset(
+    {
+        "cascade_qp.proxsuite",
+        "cascade_qp",
+        "cascade_qp.proxsuite.damped",
+        "cascade_qp.proxsuite.unverified",
+    }
+)
 """Registry names whose solver is not bitwise reproducible (proxsuite)."""
 
 

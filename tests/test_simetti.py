@@ -230,7 +230,7 @@ def test_invalid_parameters_list_the_valid_options():
         Simetti(reference_point="middle")
     with pytest.raises(ValueError, match="numpy"):
         Simetti(backend="jax")
-    with pytest.raises(ValueError, match="> 0"):
+    with pytest.raises(ValueError, match=r"must be in \(0, "):
         Simetti(singular_damping=0.0)
     with pytest.raises(ValueError, match="spectral"):
         Simetti(row_scaling="max")
