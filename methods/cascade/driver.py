@@ -228,13 +228,13 @@ class CascadeMethod(Method):
             "cold_resolve": 0.0,
             "fallback_polish": 0.0,
         }
-        judged = self._judged_tasks(tasks, stack.n)
         y, why = self._cascade(stack.n, tasks, diag, cold=False)
         if not p["verify"]:  # timing variant: the solver's answer as it is
             diag["unverified"] = 1.0
             if y is None:
                 return Command.failure(stack, why, **diag)
             return Command.from_y(y, stack.n_arm, diag)
+        judged = self._judged_tasks(tasks, stack.n)
         cert = self._certify(judged, y, diag)
         if cert is not None and cert.verified and y is not None:
             return Command.from_y(y, stack.n_arm, diag)

@@ -54,6 +54,7 @@ from methods.options import BACKEND, FORMULATION_OPTIONS, TupleParam, flag, qp_s
 from methods.qp_formulation import (
     BadNumbersError,
     FormulationOptions,
+    LevelTask,
     build_tasks,
     find_bad_numbers,
 )
@@ -194,13 +195,8 @@ class HqpDaqp(Method):
             hqp = self.build(stack)
         except (BadNumbersError, np.linalg.LinAlgError) as exc:
             return Command.failure(stack, f"building the hierarchy failed: {exc}")
-        tasks = build_tasks(stack, self.options)
-        lam = float(p["last_level_damping"])
-        last = tasks[-1] if lam > 0.0 and tasks else None
-        if p["row_normalization"] == "daqp":  # DAQP's weighting: the problem of unit rows
-            tasks = [unit_rows(t) for t in tasks]
-        if last is not None:  # the damped last level is built with exact weights
-            tasks = [*tasks[:-1], damp_task(last, stack.n, lam)]
+        # the problem the answers are certified against (not needed by the timing variant)
+        tasks = self._judged_tasks(stack) if p["verify"] else []
         tol, max_iter, vtol = p["tolerance"], p["max_iter"], p["verify_tolerance"]
         diag = {
             "iterations": 0.0,
@@ -234,6 +230,7 @@ class HqpDaqp(Method):
             diag["fallback_polish"] = 1.0
             return Command.from_y(polished.exact, stack.n_arm, diag)
         if p["fallback"]:
+            tasks = tasks or self._judged_tasks(stack)
             diag["fallback_proxsuite"] = 1.0
             cmd = self._solve_cascade(stack)
             if not cmd.ok:
@@ -248,6 +245,18 @@ class HqpDaqp(Method):
                     return Command.from_y(cert.exact, stack.n_arm, diag)
                 reasons.append(f"cascade fallback: not verified: {cert.reason}")
         return Command.failure(stack, "no verified answer: " + "; ".join(reasons), **diag)
+
+    def _judged_tasks(self, stack: Stack) -> list[LevelTask]:
+        """The lexicographic problem an answer is certified against: the Stack's tasks (unit
+        rows under DAQP's row normalization), the damped last level with exact weights."""
+        tasks = build_tasks(stack, self.options)
+        lam = float(self.params["last_level_damping"])
+        last = tasks[-1] if lam > 0.0 and tasks else None
+        if self.params["row_normalization"] == "daqp":  # DAQP's weighting: unit rows
+            tasks = [unit_rows(t) for t in tasks]
+        if last is not None:
+            tasks = [*tasks[:-1], damp_task(last, stack.n, lam)]
+        return tasks
 
     def _solve_cascade(self, stack: Stack) -> Command:
         """The same lexicographic problem by the proxsuite cascade (created on first use)."""
