@@ -209,14 +209,14 @@ def equality_directions_nb(
     ``d >= ratio * scales[k]`` (its scale c_o) and ``d >= floor``."""
     n_lev = level_objectives.shape[0]
     equality = np.ones(n_lev, dtype=np.bool_)
-    obj = 0
+    obj = np.int64(0)
     for lev in range(n_lev):
         for k in range(obj, obj + level_objectives[lev]):
             equality[lev] = equality[lev] and params[k, 0] == 0.0
         obj += level_objectives[lev]
     null = np.eye(ncols)
     first = True
-    obj = 0
+    obj = np.int64(0)
     r0 = 0
     for lev in range(n_lev):
         m_lev = _level_rows(params, level_objectives, lev, obj)
@@ -445,7 +445,7 @@ def simetti_kernel(levels, settings, y, alpha):  # pragma: no cover
     q = np.eye(n)
     for c in range(n):
         y[c] = 0.0
-    obj = 0
+    obj = np.int64(0)
     r0 = 0
     for lev in range(level_objectives.shape[0]):
         m = _level_rows(params, level_objectives, lev, obj)
@@ -520,12 +520,12 @@ def dp_kernel(arm, vehicle, state, settings, out):  # pragma: no cover
     q = np.eye(n_arm)
     rho = np.zeros(n_arm)
     p = np.zeros((n_arm, nv))
-    obj = 0
+    obj = np.int64(0)
     r0 = 0
     for lev in range(levels_a.shape[0]):
         m = _level_rows(params_a, levels_a, lev, obj)
         obj += levels_a[lev]
-        ja = jac_a[r0 : r0 + m, :n_arm]
+        ja = np.ascontiguousarray(jac_a[r0 : r0 + m, :n_arm])
         jv = jac_a[r0 : r0 + m, n_arm:]
         al = alpha_a[r0 : r0 + m]
         w = np.empty((n_arm, m))
@@ -556,7 +556,7 @@ def dp_kernel(arm, vehicle, state, settings, out):  # pragma: no cover
     if vehicle_tick:
         qv = np.eye(nv)
         rv = np.zeros(nv)
-        obj = 0
+        obj = np.int64(0)
         r0 = 0
         for lev in range(levels_v.shape[0]):
             m = _level_rows(params_v, levels_v, lev, obj)

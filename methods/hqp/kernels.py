@@ -28,7 +28,7 @@ RANK_TOL = 1e-10  # relative singular-value threshold of the compression
 
 
 @njit(cache=True, nogil=True)
-def _orthogonalize_rows_nb(W: Array, m: int, n: int) -> None:  # pragma: no cover
+def _orthogonalize_rows_nb(W: Array, m: int | np.int64, n: int) -> None:  # pragma: no cover
     """One-sided Jacobi (Hestenes): rotate rows 0..m-1 of W until ``W[:, :n]`` has orthogonal
     rows; every rotation is applied to all columns of W (the right-hand side rides along)."""
     ncol = W.shape[1]
@@ -64,7 +64,7 @@ def _orthogonalize_rows_nb(W: Array, m: int, n: int) -> None:  # pragma: no cove
 
 
 @njit(cache=True, nogil=True)
-def equalize_row_norms_nb(W: Array, s2: Array, m: int) -> float:  # pragma: no cover
+def equalize_row_norms_nb(W: Array, s2: Array, m: int | np.int64) -> float:  # pragma: no cover
     """Rotate rows 0..m-1 of W to equal norms (Bendel and Mickey 1978), in place.
 
     The y-parts of the rows must be mutually orthogonal with squared norms ``s2[:m]`` (the
@@ -154,7 +154,7 @@ def build_hierarchy_nb(rows, choices):  # pragma: no cover
     zero2 = ZERO_ROW * ZERO_ROW
     rtol2 = RANK_TOL * RANK_TOL
     for lv in range(L):
-        m_eq = 0
+        m_eq = np.int64(0)
         m_in = 0
         bad = False
         for k in range(lvl_start[lv], lvl_start[lv + 1]):
@@ -231,7 +231,7 @@ def build_hierarchy_nb(rows, choices):  # pragma: no cover
             nl += 1
             continue
         scale = 1.0
-        r_eq = 0
+        r_eq = np.int64(0)
         if m_eq:
             # rank-revealing compression: orthogonal rows (norms = singular values)
             _orthogonalize_rows_nb(work, m_eq, n)

@@ -115,7 +115,7 @@ def row_terms_nb(
 ):  # pragma: no cover
     """Scaled rows, activations A = a_p A_int, references and A_int of every row (terms.py)."""
     n = jac.shape[1]
-    row = 0
+    row = np.int64(0)
     for k in range(params.shape[0]):
         kind = int(params[k, 0])
         bound = params[k, 1]
@@ -487,7 +487,7 @@ def _final_nb(q, rho, q_proj, eta, sat, smin, smax, floor, diag):  # pragma: no 
             _chol_solve_nb(low, qtr, z)
         else:
             kk = np.empty((n, n))
-            _sym_gain_nb(m1, 1.0, 0.0, 0, kk)
+            _sym_gain_nb(m1, 1.0, 0.0, np.int64(0), kk)
             for i in range(n):
                 acc = 0.0
                 for k in range(n):
@@ -535,7 +535,7 @@ def recursion_nb(
     n = js.shape[1]
     q = np.eye(n)
     ob = np.zeros((n, n))
-    d = 0
+    d = np.int64(0)
     for c in range(n):
         y[c] = 0.0
     smax = budget.copy()
@@ -543,8 +543,8 @@ def recursion_nb(
     floor = budget * budget_floor
     diag[0] = 1.0
     diag[1] = 0.0
-    q_is_eye = True
-    q_proj = True
+    q_is_eye: bool | np.bool_ = np.bool_(True)  # not a literal: one compile of _level_nb
+    q_proj: bool | np.bool_ = np.bool_(True)
     lev = 0
     if top_jac.shape[0] > 0:
         ones = np.ones(top_jac.shape[0])
@@ -554,8 +554,8 @@ def recursion_nb(
             top_ref,
             q,
             y,
-            True,
-            True,
+            np.bool_(True),
+            np.bool_(True),
             ob,
             d,
             eta,

@@ -306,7 +306,7 @@ def _prepare_rows(
     ``jq[:, c]`` = (q, q_min, q_max) is filled in (``jq`` preset to (nan, -inf, inf)).
     """
     n = jac.shape[1]
-    row = 0
+    row = np.int64(0)
     obj = 0
     for lev in range(level_objectives.shape[0]):
         for _ in range(level_objectives[lev]):
@@ -387,7 +387,7 @@ def _mode_levels(
     number of hierarchy levels."""
     r_total = kind.shape[0]
     pos = 0
-    nh = 0
+    nh = np.int64(0)
     if position == 0:
         for stage in range(2):
             for li in range(n_levels):
@@ -497,7 +497,7 @@ def _exact(jh, rh, starts, nh, eta, beta, shape, y):  # pragma: no cover
         x = np.empty((m, n))
         _matmul(j, null, x)
         xp = np.empty((n, m))
-        _pinv(x, 1, eta, beta, shape, 0.0, xp)
+        _pinv(x, np.int64(1), eta, beta, shape, 0.0, xp)
         e = np.empty(m)
         for i in range(m):
             acc = r[i]
@@ -582,7 +582,7 @@ def _sns(jh, rh, starts, nh, eta, beta, shape, rtol, lo, hi, y, hscale, counts):
         x0 = np.empty((m, n))
         _matmul(j, null, x0)
         xp0 = np.empty((n, m))
-        _pinv(x0, 1, eta, beta, shape, rtol, xp0)
+        _pinv(x0, np.int64(1), eta, beta, shape, rtol, xp0)
         xp = xp0.copy()
         have_best = False
         best_s = -1.0
@@ -640,7 +640,7 @@ def _sns(jh, rh, starts, nh, eta, beta, shape, rtol, lo, hi, y, hscale, counts):
                     qs[k] = qn[c]
                     k += 1
             spp = np.empty((n, ns))
-            if _pinv(sp, 0, rtol, 0.0, 0, rtol, spp) < ns:
+            if _pinv(sp, np.int64(0), rtol, 0.0, np.int64(0), rtol, spp) < ns:
                 break  # saturated joints not independently reachable: keep the best
             # qt = y + N (S N)^+ qn_sat ; pbar = N - N (S N)^+ (S N)
             t1 = np.empty(n)
@@ -659,7 +659,7 @@ def _sns(jh, rh, starts, nh, eta, beta, shape, rtol, lo, hi, y, hscale, counts):
             x = np.empty((m, n))
             _matmul(j, pbar, x)
             xq = np.empty((n, m))
-            rank = _pinv(x, 1, eta, beta, shape, rtol, xq)
+            rank = _pinv(x, np.int64(1), eta, beta, shape, rtol, xq)
             _matmul(pbar, xq, xp)  # (N2) in range(Pbar): S Pbar = 0 keeps saturated joints
             if rank < m:
                 break  # (N5) no more degrees of freedom: scale the best solution
@@ -982,7 +982,7 @@ def _rec_multi(jf, starts, nh, dmat, skip, eta, beta, shape, yout):  # pragma: n
         x = np.empty((m, n))
         _matmul(j, null, x)
         xp = np.empty((n, m))
-        _pinv(x, 1, eta, beta, shape, 0.0, xp)
+        _pinv(x, np.int64(1), eta, beta, shape, 0.0, xp)
         # e = d - J y ; y += xp e
         for i in range(m):
             for b in range(c):
@@ -1030,8 +1030,8 @@ def idv_kernel(
     hf = np.empty(r_total)
     starts = np.empty(r_total + 1, dtype=np.int64)
     nf = 0
-    nh = 0
-    row = 0
+    nh = np.int64(0)
+    row = np.int64(0)
     obj = 0
     for lev in range(level_objectives.shape[0]):
         start = nf
@@ -1089,7 +1089,7 @@ def idv_kernel(
         dmat[trans[col], 1 + col] = 1.0
     full = np.empty((n, 1 + nt))
     jfc = np.ascontiguousarray(jf[:nf])
-    _rec_multi(jfc, starts, nh, dmat, -1, eta, beta, shape, full)
+    _rec_multi(jfc, starts, nh, dmat, np.int64(-1), eta, beta, shape, full)
     diag[0] = nt
     diag[1] = 0.0
     if nt == 0:
