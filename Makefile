@@ -20,18 +20,28 @@ help:
 	@echo "make lint   - ruff and mypy"
 	@echo "make clean  - remove generated outputs and caches (keeps .venv)"
 
+# The install goes through uv (from PyPI, into the venv): on this 2-core host it takes about
+# 20 s where pip takes 2 to 2.5 min (pip's resolver and byte-compilation, CPU-bound); both pick
+# the same versions. If uv cannot be installed or fails, pip does the same install.
+EXTRAS := .[dev,dask,video,peers]
 $(STAMP): pyproject.toml examples/plugin/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,dask,video,peers]'
 	# the example plugin, installed from outside like a user's package (tested by make test)
-	$(PY) -m pip install --quiet -e examples/plugin
+	{ $(PY) -m pip install --quiet 'uv>=0.13,<1' \
+	  && $(PY) -m uv pip install --python $(PY) --quiet -e '$(EXTRAS)' -e examples/plugin; } \
+	|| { echo "uv install failed; installing with pip (about 2.5 min)"; \
+	  $(PY) -m pip install --quiet --upgrade pip \
+	  && $(PY) -m pip install --quiet -e '$(EXTRAS)' -e examples/plugin; }
 	touch $(STAMP)
 
 venv: $(STAMP)
 
 # The default suite in two worker processes (one a core), each test file in one worker.
+# `bench warm` first compiles every numba kernel once into the cache, in two processes
+# (about 85 s on a fresh clone, 7 s when the cache is warm); without it each test worker
+# compiles every kernel it meets. A failure there is named and the tests still run.
 test: $(STAMP)
+	-$(PY) -m bench warm --workers 2
 	$(PY) -m pytest -q -m "not slow" -n 2 --dist loadfile
 
 # The long closed-loop runs, sweeps and the 1000-problem hard-generator checks (CI runs them).

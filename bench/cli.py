@@ -10,6 +10,7 @@ Verbs::
         [--width 640 --height 480] [--seed K] [--time-limit S] [--no-shadows]
     report DIR
     perf [--methods A,B] [--repeats N] [--json FILE]
+    warm [--methods A ...] [--workers N]
 
 Every option is checked before anything is written (types and ranges:
 bench/options.py); a bad one gives one line ``error: ...`` and exit code 2. Exit codes:
@@ -264,6 +265,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pp.add_argument("rest", nargs=argparse.REMAINDER)
     pp.set_defaults(func=_cmd_perf)
+    pw = sub.add_parser(
+        "warm", help="compile the methods' numba kernels into the cache, in parallel processes"
+    )
+    pw.add_argument("rest", nargs=argparse.REMAINDER)
     return p
 
 
@@ -340,6 +345,10 @@ def _dispatch(argv: list[str]) -> int:
 
         perf.main(argv[1:])
         return 0
+    if argv[:1] == ["warm"]:  # likewise bench.warm's
+        from bench import warm
+
+        return warm.main(argv[1:])
     args = build_parser().parse_args(argv)
     return int(args.func(args))
 
