@@ -29,6 +29,9 @@ NOT_REPRODUCIBLE = frozenset(
 )
 """Registry names whose solver is not bitwise reproducible (proxsuite)."""
 
+SLOW = frozenset({"cascade_qp.cvxpy", "cascade_qp.osqp"})
+"""Checked by ``make test-slow`` only: 80 certified cascade solves take 10 s and more here."""
+
 
 def _sequence(n: int = 40):
     rng = np.random.default_rng(17)
@@ -38,7 +41,7 @@ def _sequence(n: int = 40):
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param(n, marks=pytest.mark.slow) if n == "cascade_qp.cvxpy" else n
+        pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
         for n in available_names()
         if n not in NOT_REPRODUCIBLE
     ],

@@ -106,18 +106,27 @@ def test_resume_completes_the_rest_without_redoing_finished_runs(tmp_path):
 
 
 def test_faults_give_failed_rows_and_the_sweep_goes_on(tmp_path):
-    methods = [f"{FAULTY}:{c}" for c in ("RaiseAtStep", "ReturnNaN", "Hang", "KillWorker", "Zero")]
-    cfg = _cfg(methods, time_limit=20.0, method_params={m: {"step": 3} for m in methods[:4]})
+    methods = [f"{FAULTY}:{c}" for c in ("RaiseAtStep", "ReturnNaN", "KillWorker", "Zero")]
+    cfg = _cfg(methods, time_limit=120.0, method_params={m: {"step": 3} for m in methods[:3]})
     summary = run_sweep(cfg, tmp_path, executor=LocalExecutor(2), progress=False, report=False)
-    assert summary["ran"] == 5
+    assert summary["ran"] == 4
     t = pd.read_csv(tmp_path / "results.csv").set_index("method")
     row = {m.split(":")[1]: t.loc[m] for m in methods}
     assert row["RaiseAtStep"]["status"] == "failed"
     assert "deliberate failure" in row["RaiseAtStep"]["reason"]
     assert row["ReturnNaN"]["status"] == "failed" and "non-finite" in row["ReturnNaN"]["reason"]
-    assert row["Hang"]["status"] == "timeout"
     assert row["KillWorker"]["status"] == "failed" and "exit code 7" in row["KillWorker"]["reason"]
     assert row["Zero"]["status"] == "ok"
+
+
+def test_a_hanging_method_times_out_and_its_row_says_so(tmp_path):
+    # alone in its sweep with a short limit, so that no other run can be cut by a slow host
+    hang = f"{FAULTY}:Hang"
+    cfg = _cfg([hang], time_limit=3.0, method_params={hang: {"step": 3}})
+    summary = run_sweep(cfg, tmp_path, executor=LocalExecutor(1), progress=False, report=False)
+    assert summary["ran"] == 1
+    row = pd.read_csv(tmp_path / "results.csv").set_index("method").loc[hang]
+    assert row["status"] == "timeout"
 
 
 def test_same_seed_gives_identical_traces_apart_from_timing():
