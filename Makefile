@@ -9,6 +9,10 @@ STAMP := $(VENV)/.installed
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
+# Python may keep its bytecode (the project's __pycache__ is ignored by git): with
+# PYTHONDONTWRITEBYTECODE set, every test worker, subprocess and sweep worker compiles
+# every module it imports from source again (about 9 s per interpreter here).
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: help venv test test-slow test-all bench perf lint format clean
 
@@ -21,8 +25,10 @@ help:
 	@echo "make clean  - remove generated outputs and caches (keeps .venv)"
 
 # The install goes through uv (from PyPI, into the venv): on this 2-core host it takes about
-# 20 s where pip takes 2 to 2.5 min (pip's resolver and byte-compilation, CPU-bound); both pick
-# the same versions. If uv cannot be installed or fails, pip does the same install.
+# 20 s where pip takes 2 to 2.5 min (CPU-bound: its resolver and byte-compiling every file);
+# both pick the same versions. uv compiles no bytecode: Python writes it for the modules that
+# are imported, once (PYTHONDONTWRITEBYTECODE is unset below). If uv cannot be installed or
+# fails, pip does the same install.
 EXTRAS := .[dev,dask,video,peers]
 $(STAMP): pyproject.toml examples/plugin/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)

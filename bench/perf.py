@@ -23,7 +23,8 @@ Scenarios and methods come from the registries: the first scenario tagged ``perf
 - ``cost``: median solve time of every method on synthetic stacks with the paper's
   structure (:func:`scaled_specs`), growing the number of levels (5, 10, 20, 40 at 11
   columns) and of columns (11, 20, 40 at 10 levels), with the fitted growth exponent
-  (slope of log time against log size) per method.
+  (slope of log time against log size) per method; each point's repeats are cut to a
+  0.5 s budget (:data:`COST_BUDGET_S`, at least 5) and recorded.
 
 Everything runs in this process with one BLAS thread. No timed unit test checks these.
 Options are checked before anything runs (``--methods`` names resolved, ``--repeats`` and
@@ -347,23 +348,50 @@ def _fit(sizes: Sequence[float], times: Sequence[float]) -> float:
     return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
 
 
+COST_BUDGET_S = 0.5
+"""Timed wall per (method, size) point of the cost curves: a point's repeats are cut to fit
+it (never below :data:`COST_MIN_REPEATS`), so that the slowest methods at 40 levels take
+seconds, not minutes (weighted_qp's slack form ran over 10 minutes per variant at 20 fixed
+repeats). Each point's repeat count is recorded beside its median."""
+
+COST_MIN_REPEATS = 5
+
+
+def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int]:
+    """Median solve time [us] (NaN when the last solve failed) and the repeats it took."""
+    m = registry.resolve_method(name).make()
+    m.setup(stack)
+    m.solve(stack)  # first call: caches, warm starts
+    t0 = time.perf_counter()
+    m.solve(stack)
+    single = time.perf_counter() - t0
+    reps = int(min(repeats, max(COST_MIN_REPEATS, COST_BUDGET_S / max(single, 1e-9))))
+    rec = time_methods(stack, [name], reps, warmup=1, block=reps)[0]
+    return (rec["median_us"] if rec["ok"] else float("nan")), reps
+
+
 def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
     """Median solve time [us] of every method against the number of levels and of columns,
-    on synthetic stacks with the paper's structure, and the fitted growth exponents."""
+    on synthetic stacks with the paper's structure, and the fitted growth exponents.
+
+    Each point takes ``repeats`` timed calls, or fewer to fit :data:`COST_BUDGET_S` (at
+    least :data:`COST_MIN_REPEATS`); ``levels_repeats`` / ``columns_repeats`` record them.
+    """
     rng = np.random.default_rng(0)
     by_levels = {L: random_stack(rng, scaled_specs(L, 7), n_arm=7) for L in COST_LEVELS}
     by_cols = {n: random_stack(rng, scaled_specs(10, n - 4), n_arm=n - 4) for n in COST_COLUMNS}
     out: dict[str, Any] = {
         "levels": list(COST_LEVELS),
         "columns": list(COST_COLUMNS),
+        "budget_s": COST_BUDGET_S,
         "methods": {},
     }
     for name in names:
-        row: dict[str, Any] = {"levels_us": [], "columns_us": []}
-        for key, stacks in (("levels_us", by_levels), ("columns_us", by_cols)):
-            for st in stacks.values():
-                rec = time_methods(st, [name], repeats, warmup=5, block=repeats)[0]
-                row[key].append(rec["median_us"] if rec["ok"] else float("nan"))
+        row: dict[str, Any] = {}
+        for key, stacks in (("levels", by_levels), ("columns", by_cols)):
+            points = [_cost_point(st, name, repeats) for st in stacks.values()]
+            row[f"{key}_us"] = [t for t, _ in points]
+            row[f"{key}_repeats"] = [k for _, k in points]
         row["levels_exponent"] = _fit(COST_LEVELS, row["levels_us"])
         row["columns_exponent"] = _fit(COST_COLUMNS, row["columns_us"])
         out["methods"][name] = row

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -324,6 +325,8 @@ def test_bad_input_gives_one_line_and_its_exit_code_and_writes_nothing(
 ) -> None:
     monkeypatch.chdir(work)
     monkeypatch.setenv("MUJOCO_GL", "egl")  # render's check when mujoco is imported already
+    # Python's own bytecode cache of an imported method file is not the benchmark's output
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
     before = tree(work)
     argv = [a.replace("{w}", str(work)) for a in case.argv]
     code, _out, err = call(argv, capsys)

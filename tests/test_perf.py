@@ -8,7 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from bench.perf import COST_COLUMNS, COST_LEVELS, cost_curves, format_cost_table, scaled_specs
+from bench.perf import (
+    COST_COLUMNS,
+    COST_LEVELS,
+    COST_MIN_REPEATS,
+    cost_curves,
+    format_cost_table,
+    scaled_specs,
+)
 from bench.testing import random_stack
 
 
@@ -32,3 +39,15 @@ def test_cost_curves_give_a_time_per_size_and_an_exponent():
     assert all(t > 0 for t in r["levels_us"] + r["columns_us"])
     assert math.isfinite(r["levels_exponent"]) and math.isfinite(r["columns_exponent"])
     assert "simetti" in format_cost_table(cc)
+    # simetti's solve is far under the budget: every point takes the repeats asked
+    assert r["levels_repeats"] + r["columns_repeats"] == [3] * 7
+
+
+def test_a_slow_method_has_its_repeats_cut_to_the_budget(monkeypatch):
+    import bench.perf as perf
+
+    monkeypatch.setattr(perf, "COST_BUDGET_S", 1e-7)  # any solve is over budget
+    cc = cost_curves(["simetti"], repeats=50)
+    r = cc["methods"]["simetti"]
+    assert r["levels_repeats"] == [COST_MIN_REPEATS] * len(COST_LEVELS)
+    assert cc["budget_s"] == 1e-7
