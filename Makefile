@@ -44,7 +44,7 @@ venv: $(STAMP)
 
 # The default suite in two worker processes (one a core), each test file in one worker.
 # `bench warm` first compiles every numba kernel once into the cache, in two processes
-# (about 85 s on a fresh clone, 7 s when the cache is warm); without it each test worker
+# (1.5 to 2 min on a fresh clone here, 7 s when the cache is warm); without it each test worker
 # compiles every kernel it meets. A failure there is named and the tests still run.
 test: $(STAMP)
 	-$(PY) -m bench warm --workers 2
@@ -66,6 +66,7 @@ test-all: $(STAMP)
 BENCH_TMP := results.new
 bench: $(STAMP)
 	$(if $(RESUME),,rm -rf $(BENCH_TMP))
+	-$(PY) -m bench warm --workers 2
 	$(PY) -m bench run --suite paper --out $(BENCH_TMP) --no-report
 	$(PY) -m bench run --suite continuity --out $(BENCH_TMP) --no-report
 	$(PY) -m bench run --suite transitions --out $(BENCH_TMP) --no-report

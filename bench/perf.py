@@ -384,6 +384,7 @@ def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
         "levels": list(COST_LEVELS),
         "columns": list(COST_COLUMNS),
         "budget_s": COST_BUDGET_S,
+        "calibration_us": calibration_probe(),
         "methods": {},
     }
     for name in names:
