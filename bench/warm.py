@@ -24,6 +24,8 @@ import importlib
 import importlib.util
 import inspect
 import multiprocessing
+import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -144,6 +146,14 @@ def _warm(group: tuple[str, ...]) -> tuple[tuple[str, ...], float, list[str]]:
     return group, time.perf_counter() - t0, failures
 
 
+def _child_init(parent: int) -> None:
+    """A compile process dies with its parent and leaves Ctrl-C to it."""
+    from bench.executors import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
 def warm(names: Sequence[str] | None = None, workers: int = 2, out=print) -> int:
     """Compile the kernels of ``names`` (default every available method); exit code."""
     from bench.executors import single_thread_env
@@ -159,16 +169,25 @@ def warm(names: Sequence[str] | None = None, workers: int = 2, out=print) -> int
     t0 = time.perf_counter()
     failures: list[str] = []
     ctx = multiprocessing.get_context("fork" if sys.platform != "win32" else "spawn")
-    with ProcessPoolExecutor(min(workers, len(groups)), mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(
+        min(workers, len(groups)), mp_context=ctx, initializer=_child_init, initargs=(os.getpid(),)
+    )
+    try:
         futures = {pool.submit(_warm, g): g for g in groups}
         for fut in as_completed(futures):
             try:
                 group, secs, fails = fut.result()
-            except BrokenProcessPool as exc:  # a killed or crashed process: named, go on
-                failures.append(f"{', '.join(futures[fut])}: compile process died ({exc})")
+            except BrokenProcessPool:  # a killed or crashed process: named, the rest go on
+                failures.append(f"{', '.join(futures[fut])}: the compile process died")
                 continue
             out(f"  {secs:6.1f} s  {', '.join(group)}")
             failures.extend(fails)
+    except BaseException:  # Ctrl-C: no process left compiling behind the prompt
+        for child in multiprocessing.active_children():
+            child.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     for f in failures:
         out(f"warm: failed: {f}")
     out(f"warm: done in {time.perf_counter() - t0:.1f} s, {len(failures)} failure(s)")

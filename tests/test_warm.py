@@ -57,3 +57,18 @@ def test_bad_options_are_one_line_and_exit_code_2(argv, needle, capsys) -> None:
     err = capsys.readouterr().err.strip()
     assert exc.value.code == 2
     assert len(err.splitlines()) == 1 and needle in err
+
+
+def _die(group):
+    import os
+
+    os._exit(3)
+
+
+def test_a_compile_process_that_dies_is_named_and_the_command_ends(monkeypatch) -> None:
+    monkeypatch.setattr(warm, "_warm", _die)  # the forked processes inherit the patch
+    lines: list[str] = []
+    assert warm.warm(["simetti"], workers=1, out=lines.append) == 1
+    failed = [line for line in lines if line.startswith("warm: failed: ")]
+    assert failed and all("the compile process died" in line for line in failed)
+    assert lines[-1].startswith("warm: done in ")
