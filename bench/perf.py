@@ -350,18 +350,27 @@ def _fit(sizes: Sequence[float], times: Sequence[float]) -> float:
 
 COST_BUDGET_S = 0.5
 """Timed wall per (method, size) point of the cost curves: a point's repeats are cut to fit
-it (never below :data:`COST_MIN_REPEATS`), so that the slowest methods at 40 levels take
-seconds, not minutes (weighted_qp's slack form ran over 10 minutes per variant at 20 fixed
-repeats). Each point's repeat count is recorded beside its median."""
+it (never below :data:`COST_MIN_REPEATS`; a first call longer than the budget for those is
+the point itself, one repeat), so that the slowest methods at 40 levels cost one solve, not
+minutes (weighted_qp's slack form ran over 10 minutes per variant at 20 fixed repeats). Each
+point's repeat count is recorded beside its median."""
 
 COST_MIN_REPEATS = 5
 
 
 def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int]:
-    """Median solve time [us] (NaN when the last solve failed) and the repeats it took."""
+    """Median solve time [us] (NaN when the last solve failed) and the repeats it took.
+
+    A first call over ``COST_BUDGET_S * COST_MIN_REPEATS`` is the point itself (1 repeat):
+    weighted_qp's slack form at 40 levels took over 2 minutes a solve here.
+    """
     m = registry.resolve_method(name).make()
     m.setup(stack)
-    m.solve(stack)  # first call: caches, warm starts
+    t0 = time.perf_counter()
+    cmd = m.solve(stack)  # first call: caches, warm starts
+    first = time.perf_counter() - t0
+    if first > COST_BUDGET_S * COST_MIN_REPEATS:
+        return (first * 1e6 if cmd.ok else float("nan")), 1
     t0 = time.perf_counter()
     m.solve(stack)
     single = time.perf_counter() - t0

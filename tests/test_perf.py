@@ -46,8 +46,16 @@ def test_cost_curves_give_a_time_per_size_and_an_exponent():
 def test_a_slow_method_has_its_repeats_cut_to_the_budget(monkeypatch):
     import bench.perf as perf
 
-    monkeypatch.setattr(perf, "COST_BUDGET_S", 1e-7)  # any solve is over budget
+    monkeypatch.setattr(perf, "COST_BUDGET_S", 1e-3)  # 1 ms: tens of simetti solves
+    r = cost_curves(["simetti"], repeats=500)["methods"]["simetti"]
+    assert all(COST_MIN_REPEATS <= k < 500 for k in r["levels_repeats"]), r["levels_repeats"]
+
+
+def test_a_first_call_over_the_budget_is_the_point_itself(monkeypatch):
+    import bench.perf as perf
+
+    monkeypatch.setattr(perf, "COST_BUDGET_S", 1e-9)  # every solve is over budget
     cc = cost_curves(["simetti"], repeats=50)
     r = cc["methods"]["simetti"]
-    assert r["levels_repeats"] == [COST_MIN_REPEATS] * len(COST_LEVELS)
-    assert cc["budget_s"] == 1e-7
+    assert r["levels_repeats"] == [1] * len(COST_LEVELS)
+    assert all(t > 0 for t in r["levels_us"]) and cc["budget_s"] == 1e-9
