@@ -59,8 +59,9 @@ test-all: $(STAMP)
 
 # The reference results: the paper's three trials, the continuity rate sweep and the
 # action-change mission (transitions) with every compared method and variant, and the perf
-# reference (solve times, Stack build, world, one run; the cost curves, over 40 minutes here,
-# are `python -m bench perf --sections cost`), in one folder (committed). The sweep writes into results.new/ and replaces results/ only when
+# reference (solve times, Stack build, world, one run, the cost curves: about 11 min of the
+# perf step here), in one folder (committed). The sweep writes into results.new/ and
+# replaces results/ only when
 # everything finished, so results/ is never a mix of two generations; RESUME=1 continues an
 # interrupted results.new/. Each run command prints its plan and time estimate first.
 BENCH_TMP := results.new
@@ -70,7 +71,7 @@ bench: $(STAMP)
 	$(PY) -m bench run --suite paper --out $(BENCH_TMP) --no-report
 	$(PY) -m bench run --suite continuity --out $(BENCH_TMP) --no-report
 	$(PY) -m bench run --suite transitions --out $(BENCH_TMP) --no-report
-	$(PY) -m bench perf --repeats 500 --sections methods,stack,world,run --json $(BENCH_TMP)/perf.json
+	$(PY) -m bench perf --repeats 500 --json $(BENCH_TMP)/perf.json
 	$(PY) -m bench report $(BENCH_TMP)
 	rm -rf results && mv $(BENCH_TMP) results
 

@@ -237,18 +237,36 @@ def continuity_sweep(points: pd.DataFrame, path: Path) -> Path:
 
 
 def cost_curves(cc: Mapping[str, object], path: Path) -> Path:
-    """Median solve time against levels and columns (``bench perf --sections cost``)."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    """Median solve time against levels and columns (``bench perf --sections cost``).
+
+    The compiled methods only (the ``.numpy`` references are in the table); colours from
+    tab20 with a line style per group of 20, the legend beside the panels; a failed point
+    (NaN) leaves a gap.
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
     methods = cc["methods"]
     assert isinstance(methods, Mapping)
-    for name, r in sorted(methods.items()):
-        axes[0].loglog(cc["levels"], r["levels_us"], marker="o", label=name)
-        axes[1].loglog(cc["columns"], r["columns_us"], marker="o", label=name)
+    names = [n for n in sorted(methods) if not n.endswith(".numpy")]
+    cmap = plt.get_cmap("tab20")
+    for i, name in enumerate(names):
+        r = methods[name]
+        style = {"color": cmap(i % 20), "linestyle": ("-", "--", ":")[i // 20 % 3]}
+        axes[0].loglog(cc["levels"], r["levels_us"], marker="o", ms=3, label=name, **style)
+        axes[1].loglog(cc["columns"], r["columns_us"], marker="o", ms=3, **style)
     axes[0].set_xlabel("levels (11 columns)")
     axes[1].set_xlabel("columns (10 levels)")
     for ax in axes:
         ax.set_ylabel("median solve time [us]")
         ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=7, ncol=2)
+    handles, labels = axes[0].get_legend_handles_labels()
+    axes[1].legend(
+        handles,
+        labels,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        fontsize=7,
+        ncol=2,
+        frameon=False,
+    )
     fig.suptitle("cost growth on synthetic stacks with the paper's structure")
     return _save(fig, path)

@@ -468,7 +468,9 @@ def cost_section(root: Path) -> str:
         "top, scalar inequalities, end-effector position and attitude, vehicle motion last), "
         "growing the number of levels at 11 columns and the number of columns at 10 levels; "
         "the exponent is the slope of log time against log size (from `perf.json`, written "
-        "by `python -m bench perf --sections cost --json <folder>/perf.json`).\n\n"
+        "by `python -m bench perf --sections cost --json <folder>/perf.json`). A dash marks a "
+        "size where the method's solve failed (the README's CPU-time paragraph says why where "
+        "it is traced); the figure leaves the `.numpy` references out.\n\n"
         + md_table(pd.DataFrame(rows))
         + f"\n![cost curves]({fig.relative_to(root)})\n"
     )

@@ -59,3 +59,18 @@ def test_a_first_call_over_the_budget_is_the_point_itself(monkeypatch):
     r = cc["methods"]["simetti"]
     assert r["levels_repeats"] == [1] * len(COST_LEVELS)
     assert all(t > 0 for t in r["levels_us"]) and cc["budget_s"] == 1e-9
+
+
+def test_the_report_shows_the_cost_table_with_failed_points_as_dashes(tmp_path):
+    import json
+
+    from bench.report import cost_section
+
+    cc = cost_curves(["simetti"], repeats=3)
+    cc["methods"]["simetti"]["levels_us"][2] = float("nan")  # a failed point
+    (tmp_path / "perf.json").write_text(json.dumps({"cost": cc}))
+    text = cost_section(tmp_path)
+    assert text.startswith("## Cost growth")
+    row = next(line for line in text.splitlines() if line.startswith("| simetti |"))
+    assert row.split("|")[4].strip() == "-"  # the 20-level column
+    assert (tmp_path / "figures" / "cost_curves.png").stat().st_size > 0
