@@ -375,8 +375,13 @@ def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int]:
     m.solve(stack)
     single = time.perf_counter() - t0
     reps = int(min(repeats, max(COST_MIN_REPEATS, COST_BUDGET_S / max(single, 1e-9))))
-    rec = time_methods(stack, [name], reps, warmup=1, block=reps)[0]
-    return (rec["median_us"] if rec["ok"] else float("nan")), reps
+    times = np.empty(reps)
+    clock = time.perf_counter_ns
+    for k in range(reps):  # the same instance, consecutive calls (time_methods' one block)
+        t0 = clock()
+        cmd = m.solve(stack)
+        times[k] = clock() - t0
+    return (float(np.median(times) / 1e3) if cmd.ok else float("nan")), reps
 
 
 def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:

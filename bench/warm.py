@@ -1,10 +1,10 @@
 """Compile the methods' numba kernels into numba's on-disk cache: ``python -m bench warm``.
 
 On a fresh clone numba's cache is empty, and the first solve of a kernel-backed method
-compiles its kernel (on the 2-core reference host: set_based about 45 s, idv 37 s, simetti
-29 s, icat 26 s, simetti_dp 17 s, hqp_daqp 7 s, the objective kernel 13 s). Every process
-that starts before a kernel is in the cache compiles it again: two test workers or two sweep
-workers each pay for every kernel they use. This command compiles each kernel once, in
+compiles its kernel (on the 2-core reference host, in one process: set_based about 36 s,
+icat 18 s, simetti 19 s, idv 13 s, hqp_daqp 7 s, simetti_dp 5 s, the objective kernel 13 s).
+Every process that starts before a kernel is in the cache compiles it again: two test workers
+or two sweep workers each pay for every kernel they use. This command compiles each kernel once, in
 ``--workers`` processes, after which every process loads them from the cache (about 0.3 s each).
 ``make test`` runs it before the tests.
 
@@ -34,6 +34,7 @@ from concurrent.futures.process import BrokenProcessPool
 from types import ModuleType
 
 from bench import registry
+from bench.cli import one_line
 from bench.options import OneLineParser, option_type
 
 #: The work item that compiles the scenarios' objective kernel.
@@ -61,44 +62,54 @@ def _imports(module: ModuleType) -> set[str]:
     return found
 
 
-def _kernel_modules(cls: type) -> set[str]:
+def _dispatchers(name: str) -> list[object]:
+    """The numba dispatchers defined or imported at the top of module ``name``."""
+    from numba.core.registry import CPUDispatcher
+
+    mod = importlib.import_module(name)
+    return [obj for obj in list(vars(mod).values()) if isinstance(obj, CPUDispatcher)]
+
+
+_KERNEL_MODULES: dict[type, frozenset[str]] = {}
+
+
+def _kernel_modules(cls: type) -> frozenset[str]:
     """Modules defining the numba dispatchers that ``cls``'s module uses.
 
     The dispatchers are looked up in the class's module and in every module its source
     imports, also inside functions (kernels are often imported at the first ``setup``);
-    importing a kernel module compiles nothing.
+    importing a kernel module compiles nothing. Cached per class (variants share it).
     """
-    from numba.core.registry import CPUDispatcher
-
+    if cls in _KERNEL_MODULES:
+        return _KERNEL_MODULES[cls]
     names: set[str] = set()
     for klass in cls.__mro__:  # a subclass runs its base's kernels
         home = sys.modules.get(klass.__module__)
         if home is not None and klass.__module__.split(".")[0] not in ("bench", "builtins"):
             names |= {home.__name__} | _imports(home)
-    mods = set()
+    mods: set[str] = set()
     for name in names:
         if name.split(".")[0] in ("numba", "numpy", "scipy"):
             continue
         try:
-            mod = importlib.import_module(name)
+            found = _dispatchers(name)
         except Exception:  # a name that is not a module (an imported function) or optional
             continue
-        for obj in list(vars(mod).values()):
-            if isinstance(obj, CPUDispatcher):
-                mods.add(obj.py_func.__module__)
-    return mods
+        mods.update(d.py_func.__module__ for d in found)  # type: ignore[attr-defined]
+    _KERNEL_MODULES[cls] = frozenset(mods)
+    return _KERNEL_MODULES[cls]
 
 
 def kernel_groups(names: Sequence[str]) -> list[tuple[str, ...]]:
     """The methods among ``names`` that use numba kernels, grouped by their kernel modules.
 
     Methods with the same set of kernel modules (a method and its variants, methods that
-    run one family's kernels) form one group; groups with more kernel modules come first.
+    run one family's kernels) form one group; groups with more numba dispatchers come first.
     Methods without numba kernels are left out (nothing to compile).
     """
     groups: dict[frozenset[str], list[str]] = {}
     for name in names:
-        mods = frozenset(_kernel_modules(registry.resolve_method(name).cls()))
+        mods = _kernel_modules(registry.resolve_method(name).cls())
         if mods:
             groups.setdefault(mods, []).append(name)
     order = sorted(groups.items(), key=lambda kv: (-_size(kv[0]), sorted(kv[0])))
@@ -110,13 +121,7 @@ def _size(modules: frozenset[str]) -> int:
 
     The largest first, so that the processes finish close together (longest job first).
     """
-    from numba.core.registry import CPUDispatcher
-
-    return sum(
-        isinstance(obj, CPUDispatcher)
-        for name in modules
-        for obj in vars(importlib.import_module(name)).values()
-    )
+    return sum(len(_dispatchers(name)) for name in modules)
 
 
 def _warm(group: tuple[str, ...]) -> tuple[tuple[str, ...], float, list[str]]:
@@ -131,7 +136,7 @@ def _warm(group: tuple[str, ...]) -> tuple[tuple[str, ...], float, list[str]]:
         try:
             paper_stack()
         except Exception as exc:  # named; the methods' groups do not need it
-            failures.append(f"{OBJECTIVES}: {type(exc).__name__}: {exc}")
+            failures.append(f"{OBJECTIVES}: {type(exc).__name__}: {one_line(exc)}")
         return group, time.perf_counter() - t0, failures
     stack = default_stack()
     for name in group:
@@ -142,7 +147,7 @@ def _warm(group: tuple[str, ...]) -> tuple[tuple[str, ...], float, list[str]]:
             if not np.all(np.isfinite(cmd.qdot)):
                 raise RuntimeError("non-finite command on the synthetic Stack")
         except Exception as exc:  # named; the other methods go on
-            failures.append(f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}")
+            failures.append(f"{name}: {type(exc).__name__}: {one_line(exc)}")
     return group, time.perf_counter() - t0, failures
 
 
