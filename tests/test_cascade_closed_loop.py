@@ -79,6 +79,7 @@ def test_replayed_closed_loop_stacks_solve_to_the_lexicographic_optimum(
         np.testing.assert_allclose(level_residuals(stack, cmd.y), r_ref, atol=1e-6, err_msg=name)
 
 
+@pytest.mark.slow  # 200 cascade solves a method, half at tight tolerances (3-4 s each)
 @pytest.mark.parametrize("name", CASCADES)
 def test_warm_and_cold_answers_agree_on_closed_loop_stacks(
     name: str, closed_loop_stacks: list[Stack]
@@ -138,6 +139,7 @@ def test_a_warm_answer_that_fails_the_verification_is_solved_again_cold(
     assert not bad.ok and bad.reason.count("forced") >= 2 and "cold" in bad.reason
 
 
+@pytest.mark.slow  # a closed-loop run (5.5 s); the replayed Stacks stay in the default suite
 def test_osqp_cascade_runs_the_closed_loop_without_failure() -> None:
     spec = RunSpec.create("test", "smoke_paper", "cascade_qp.osqp", duration=1.0)
     result = run(spec)

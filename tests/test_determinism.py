@@ -30,7 +30,13 @@ NOT_REPRODUCIBLE = frozenset(
 """Registry names whose solver is not bitwise reproducible (proxsuite)."""
 
 SLOW = frozenset({"cascade_qp.cvxpy", "cascade_qp.osqp"})
-"""Checked by ``make test-slow`` only: 80 certified cascade solves take 10 s and more here."""
+"""Checked by ``make test-slow`` only: 80 certified cascade solves take 10 s and more here.
+The readable ``.numpy`` back-ends (up to 5.6 s each) are checked there too; their numba
+kernels stay in the default suite."""
+
+
+def _slow(name: str) -> bool:
+    return name in SLOW or name.endswith(".numpy")
 
 
 def _sequence(n: int = 40):
@@ -41,7 +47,7 @@ def _sequence(n: int = 40):
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
+        pytest.param(n, marks=pytest.mark.slow) if _slow(n) else n
         for n in available_names()
         if n not in NOT_REPRODUCIBLE
     ],

@@ -119,6 +119,7 @@ def test_faults_give_failed_rows_and_the_sweep_goes_on(tmp_path):
     assert row["Zero"]["status"] == "ok"
 
 
+@pytest.mark.slow  # waits out its run limit in a sweep of its own (4 s)
 def test_a_hanging_method_times_out_and_its_row_says_so(tmp_path):
     # alone in its sweep with a short limit, so that no other run can be cut by a slow host
     hang = f"{FAULTY}:Hang"
@@ -194,6 +195,7 @@ def test_dask_executor_gives_the_same_table_as_the_local_one(tmp_path):
     pd.testing.assert_frame_equal(a[keep], b[keep])
 
 
+@pytest.mark.slow  # a forked sweep (3 s)
 def test_prewarm_loads_the_objective_kernel_once_for_the_forked_runs() -> None:
     """The executors let each kind of scenario load its compiled code in the parent before
     forking runs (children inherit it instead of each loading it from numba's cache). In a

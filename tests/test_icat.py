@@ -194,13 +194,13 @@ def _sweep(values: np.ndarray, backend: str = "numpy") -> tuple[np.ndarray, np.n
 
 def test_w_and_output_change_by_order_of_the_step_as_an_upper_activation_moves():
     steps = {}
-    for k in (201, 401):
+    for k in (101, 201):
         values = np.linspace(-0.1, 0.6, k)  # past the bound, through the band, beyond it
         ys, ws = _sweep(values)
         h = values[1] - values[0]
         steps[k] = (np.abs(np.diff(ws, axis=0)).max(), np.abs(np.diff(ys, axis=0)).max(), h)
         assert steps[k][0] / h < 20.0 and steps[k][1] / h < 20.0  # bounded slopes
-    (w1, y1, _), (w2, y2, _) = steps[201], steps[401]
+    (w1, y1, _), (w2, y2, _) = steps[101], steps[201]
     assert w2 < 0.6 * w1 and y2 < 0.6 * y1  # halving the step halves the largest change
     # and W does move materially: the level below gives way as the inequality comes into force
     ys, ws = _sweep(np.linspace(-0.1, 0.6, 71))

@@ -219,6 +219,7 @@ def _wait_for(predicate, timeout: float) -> bool:
     return False
 
 
+@pytest.mark.slow  # a sweep in a subprocess, killed (3.3 s)
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 def test_kill_9_of_the_sweep_leaves_no_child_behind(tmp_path):
     proc = _sweep_with_hanging_runs(tmp_path, [f"{FAULTY}:Hang"], "--seeds", "2")

@@ -9,6 +9,10 @@ cache only notices changes to the file of the function it compiled.
 
 In the multi-row step, when every singular value of ``W H~`` is at least eta (a Cholesky
 test of ``W K W - eta^2 I``), p_bar = 0 and no eigen-decomposition is needed.
+
+Arrays are copied by loops, never by slice assignment (``a[i:j] = b``): numba compiles, in
+every process, the f-string error message of a slice assignment's shape check (about 7 s of
+compile here; docs/decisions.md, "Cold compile time of the kernels").
 """
 
 from __future__ import annotations
@@ -233,8 +237,12 @@ def equality_directions_nb(
                     for i in range(m):
                         for j in range(m):
                             scale[i, j] += u[i, c] * u[j, c] / d
-                sout[g : g + m] = _matmul_nb(scale, sref[g : g + m].reshape((m, 1)))[:, 0]
-                out[g : g + m] = _matmul_nb(scale, jac[g : g + m])
+                sg = _matmul_nb(scale, sref[g : g + m].reshape((m, 1)))
+                og = _matmul_nb(scale, jac[g : g + m])
+                for i in range(m):  # loops, not slice assignment (module docstring)
+                    sout[g + i] = sg[i, 0]
+                    for c in range(og.shape[1]):
+                        out[g + i, c] = og[i, c]
                 g += m
             if equality[lev + 1 :].any():  # N -= P^T (P P^T + floor^2 I)^{-1} P, P = J N
                 gram = _gram_nb(proj)
@@ -371,7 +379,10 @@ def _step_nb(jl, a, s, q, rho, eta, beta, shape, w):  # pragma: no cover
         for i in range(na):
             for c in range(k):
                 ah[i, c] = aa[i] * ht[i, c]
-        xp[:, :] = _chol_solve_nb(lo, ah).T
+        sol = _chol_solve_nb(lo, ah)
+        for i in range(na):
+            for c in range(k):
+                xp[c, i] = sol[i, c]
     # W = Q_{i-1} (A H~)^#
     for r in range(k):
         for ii in range(na):

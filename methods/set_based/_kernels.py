@@ -260,6 +260,22 @@ def _matmul(a, b, out):  # pragma: no cover
 
 
 @njit(cache=True)
+def _copy1(dst, src):  # pragma: no cover
+    """dst[:] = src for 1-D arrays by a loop: numba compiles a slice assignment's f-string
+    shape error in every process (about 7 s; docs/decisions.md, "Cold compile time")."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True)
+def _copy2(dst, src):  # pragma: no cover
+    """dst[:, :] = src for 2-D arrays by a loop (see :func:`_copy1`)."""
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@njit(cache=True)
 def _matvec(a, v, out):  # pragma: no cover
     p, q = a.shape
     for i in range(p):
@@ -617,8 +633,8 @@ def _sns(jh, rh, starts, nh, eta, beta, shape, rtol, lo, hi, y, hscale, counts):
             if sc > best_s:
                 best_s = sc
                 have_best = True
-                best_qt[:] = qt
-                best_xp[:, :] = xp
+                _copy1(best_qt, qt)
+                _copy2(best_xp, xp)
             if jc < 0:
                 break
             sat[jc] = True
@@ -885,36 +901,38 @@ def set_based_kernel(
                 if not have_best or key < best_key - TIE * (abs(best_key) + 1e-300):
                     have_best = True
                     best_key = key
-                    best_y[:] = ym
-                    best_frozen[:] = frozen
-                    best_scales[:] = lvl_scales
-                    best_counts[:] = counts
+                    _copy1(best_y, ym)
+                    _copy1(best_frozen, frozen)
+                    _copy1(best_scales, lvl_scales)
+                    _copy1(best_counts, counts)
                 if selection == 2:
                     stop = True
                     break
             elif not have_fb or viol < fb_viol - TIE * fb_viol:
                 have_fb = True
                 fb_viol = viol
-                fb_y[:] = ym
-                fb_frozen[:] = frozen
-                fb_scales[:] = lvl_scales
-                fb_counts[:] = counts
+                _copy1(fb_y, ym)
+                _copy1(fb_frozen, frozen)
+                _copy1(fb_scales, lvl_scales)
+                _copy1(fb_counts, counts)
             if cnt == 0:
                 break
             low = mask & -mask
             ripple = mask + low
             mask = (((ripple ^ mask) >> np.int64(2)) // low) | ripple
     if have_best:
-        y[:] = best_y * colscale
+        for c in range(y.shape[0]):
+            y[c] = best_y[c] * colscale[c]
         for r in range(r_total):
             frozen_out[r] = 1.0 if best_frozen[r] else (-1.0 if kind[r] < 0 else 0.0)
-        scales[:] = best_scales
+        _copy1(scales, best_scales)
         cts = best_counts
     else:
-        y[:] = fb_y * colscale
+        for c in range(y.shape[0]):
+            y[c] = fb_y[c] * colscale[c]
         for r in range(r_total):
             frozen_out[r] = 1.0 if fb_frozen[r] else (-1.0 if kind[r] < 0 else 0.0)
-        scales[:] = fb_scales
+        _copy1(scales, fb_scales)
         cts = fb_counts
     nf = 0
     for r in range(r_total):
