@@ -77,15 +77,18 @@ class JumpRecorder:
 
     def add(self, tick: int, stack: Stack, cmd: Command) -> None:
         """Record one tick (after the command passed its checks)."""
+        # a few Python floats: cheaper than numpy calls on (7,) arrays, the same numbers
+        q1 = np.asarray(cmd.qdot, dtype=float).tolist()
         if self._prev is None:
-            self.initial_step = float(np.max(np.abs(cmd.qdot))) if len(cmd.qdot) else 0.0
+            self.initial_step = max(map(abs, q1)) if q1 else 0.0
         else:
             s0, c0 = self._prev
-            d = np.abs(np.asarray(cmd.qdot) - np.asarray(c0.qdot))
-            size = float(d.max()) if len(d) else 0.0
+            q0 = np.asarray(c0.qdot, dtype=float).tolist()
+            d = [abs(a - b) for a, b in zip(q1, q0, strict=True)]
+            size = max(d) if d else 0.0
             if len(self.heap) < self.keep or size > self.heap[0].size:
                 item = _Step(size, tick, {"s0": s0, "c0": c0, "s1": stack, "c1": cmd})
-                item.data["joint"] = int(d.argmax()) + 1 if len(d) else 0
+                item.data["joint"] = d.index(size) + 1 if d else 0
                 if len(self.heap) < self.keep:
                     heapq.heappush(self.heap, item)
                 else:

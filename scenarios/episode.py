@@ -120,6 +120,8 @@ class UvmsEpisode(Episode):
         self.n_arm = 7
         self.twist_names = tuple(TWIST[i] for i in self.world.vehicle_dofs)
         self._dofs = tuple(self.world.vehicle_dofs)
+        self._q_keys = tuple(f"q/{name}" for name in JOINTS)  # trace keys, built once
+        self._v_keys = tuple(f"v_true/{name}" for name in self.twist_names)
         self._grasp_rot = grasp_rotation(run.objectives)
         self._grasp_off = np.asarray(run.objectives.grasp_offset, dtype=float)
         self._est: Any = None
@@ -152,12 +154,11 @@ class UvmsEpisode(Episode):
 
     def observe(self) -> dict[str, float]:
         truth = self.world.truth()
-        row: dict[str, Any] = {}
-        for j, name in enumerate(JOINTS):
-            row[f"q/{name}"] = float(truth.q[j])
-        for j, name in enumerate(self.twist_names):
-            row[f"v_true/{name}"] = float(truth.v[self._dofs[j]])
-        row["pos/x"], row["pos/y"], row["pos/z"] = (float(c) for c in truth.vehicle_position)
+        row: dict[str, Any] = dict(zip(self._q_keys, truth.q.tolist()[: len(JOINTS)], strict=True))
+        v = truth.v.tolist()
+        for key, dof in zip(self._v_keys, self._dofs, strict=True):
+            row[key] = v[dof]
+        row["pos/x"], row["pos/y"], row["pos/z"] = truth.vehicle_position.tolist()
         row["att/roll"], row["att/pitch"], row["att/yaw"] = _rpy(truth.vehicle_quat)
         goal = truth.object_rotation @ self._grasp_rot
         target = truth.object_position + truth.object_rotation @ self._grasp_off

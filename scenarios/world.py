@@ -193,6 +193,7 @@ class World(WorldSensing, WorldQueries):
         )
         self.seed = int(seed)
         self._truth: TrueState | None = None
+        self._view_flags: tuple[bool, bool] | None = None
         self.reset()
 
     # --- construction helpers -----------------------------------------------------------

@@ -42,6 +42,7 @@ class WorldSensing:
     _vision: Vision
     _nav_t: float
     _truth: TrueState | None
+    _view_flags: tuple[bool, bool] | None
 
     if TYPE_CHECKING:
 
@@ -108,7 +109,10 @@ class WorldSensing:
         return r.T @ (po - p), r.T @ ro
 
     def _sample_sensors(self, encoders: bool, nav: bool, vision: bool) -> None:
+        """Sample the sensors due now; called after every change of the state (reset, set
+        state, step), so the view tests of a vision sample also serve :meth:`truth`."""
         d = self.data
+        self._view_flags = None
         if encoders:
             self._encoders.sample(d.qpos[self._arm_qpos])
         if nav or vision:
@@ -121,6 +125,7 @@ class WorldSensing:
             self._nav.sample(p, r, quat, self._twist())
         if vision:
             p_co, r_co, in_cone, occluded = self._view()
+            self._view_flags = (in_cone, occluded)
             self._vision.sample(self.time, p_co, r_co, in_cone, occluded, p, r)
 
     def estimate(self) -> Estimate:
@@ -166,7 +171,8 @@ class WorldSensing:
         if self._truth is not None:
             return self._truth
         d = self.data
-        _, _, in_cone, occluded = self._view()
+        flags = self._view_flags  # this state's view tests, when a vision sample made them
+        in_cone, occluded = flags if flags is not None else self._view()[2:]
         quat = d.qpos[3:7] / np.linalg.norm(d.qpos[3:7])
         self._truth = TrueState(
             time=self.time,
