@@ -30,6 +30,7 @@ or a dict ``{"centralized": [...], "arm": [...], "vehicle": [...]}`` (e.g. from 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -264,8 +265,9 @@ class StackBuilder:
         priorities: the orderings; a Priorities, plain data for
             :meth:`Priorities.from_config`, or None for the defaults of the robot's variant.
         fast: reuse the validated static part of each Objective and Level after the first
-            build (see :class:`~scenarios.objectives.ObjectiveComputer`); the Stack is still
-            validated (shapes, finiteness) on every build.
+            build (see :class:`~scenarios.objectives.ObjectiveComputer`); every Stack is
+            still validated (:meth:`_validate`: the full check on a layout's first build,
+            its numbers on the next ones).
         backend: how the objectives are evaluated, ``"compiled"`` (default, one compiled
             call per tick writing every value and Jacobian into one buffer) or ``"python"``
             (the readable reference); see :data:`scenarios.objectives.BACKENDS`.
@@ -302,6 +304,7 @@ class StackBuilder:
         self._dofs = np.array(robot.vehicle_dofs, dtype=np.intp)
         self._level_templates: dict[str, dict[str, Any]] = {}
         self._gathers: dict[int, tuple[dict[str, Any], dict[str, tuple[Any, ...]]]] = {}
+        self._checked: dict[int, dict[str, Any]] = {}  # layouts whose first Stack checked
         self._members = tuple((x, LEVEL_OBJECTIVES[x]) for x in self._levels)
         self._scene_static: dict[str, Any] = {
             "model_path": str(robot.model_path),
@@ -398,11 +401,46 @@ class StackBuilder:
             arm_levels=tuple(lv[x] for x in pr.arm),
             vehicle_levels=tuple(lv[x] for x in pr.vehicle),
             scene=scene,
+            validate=False,
         )
         bufs = self.computer.last_buffers
+        self._validate(stack, bufs)
+        object.__setattr__(stack, "validate", True)  # as a validated Stack's field reads
         if bufs is not None:
             stack.__dict__[GATHER_KEY] = (bufs[0], bufs[1], self._gather(bufs[2]))
         return stack
+
+    def _validate(self, stack: Stack, bufs: tuple[Any, ...] | None) -> None:
+        """:meth:`Stack.check`, or its same verdict at less cost on a known layout.
+
+        The shapes of a Stack built from the compiled objectives' buffers are fixed by the
+        buffers' layout (``plan``): the first Stack of each layout gets the full check; later
+        ones (with ``fast``) only need their numbers checked: one finiteness test of the
+        buffer every value and Jacobian is a view of, ``dt``, and ``v_measured`` and
+        ``v_held`` (shape and finiteness). Anything else, or any doubt, runs the full
+        check, which raises the contract's error (about 70 us of a 300 us build here).
+        """
+        if bufs is not None and self.fast:
+            vals, jac, plan = bufs
+            base = vals.base
+            v_meas, v_held = stack.v_measured, stack.v_held
+            if (
+                self._checked.get(id(plan)) is plan
+                and v_meas is not None
+                and v_held is not None
+                and isinstance(base, np.ndarray)
+                and jac.base is base
+                and base.dtype == np.float64
+                and v_held.shape == v_meas.shape == (stack.n_vehicle,)
+                and math.isfinite(stack.dt)
+                and stack.dt > 0.0
+                and np.isfinite(base).all()
+                and math.isfinite(sum(v_meas.tolist()) + sum(v_held.tolist()))
+            ):
+                return
+        stack.check()
+        if bufs is not None:
+            self._checked[id(bufs[2])] = bufs[2]
 
     def _gather(self, plan: dict[str, Any]) -> dict[str, tuple[Any, ...]]:
         """Per ordering, ``(token, value index, Jacobian row index)`` into the objectives'

@@ -170,3 +170,64 @@ def test_fast_and_validated_builds_agree() -> None:
         assert la.name == lb.name
         np.testing.assert_array_equal(la.value, lb.value)
         np.testing.assert_array_equal(la.jacobian, lb.jacobian)
+
+
+# --- validation of every built Stack (StackBuilder._validate) -------------------------------
+
+
+def _poisoned_kernel(monkeypatch: pytest.MonkeyPatch, entry: int) -> None:
+    """The compiled objectives write NaN into value entry ``entry`` from now on."""
+    import scenarios.objectives as objectives_module
+
+    kernel = objectives_module._kernel
+    real = kernel.objectives_kernel
+
+    def poisoned(*args: object) -> None:
+        real(*args)
+        args[-2][entry] = math.nan  # type: ignore[index]
+
+    monkeypatch.setattr(kernel, "objectives_kernel", poisoned)
+
+
+@pytest.mark.parametrize("variant", ["4dof", "6dof"])
+def test_a_non_finite_objective_after_the_first_build_is_refused_by_name(
+    monkeypatch: pytest.MonkeyPatch, variant: str
+) -> None:
+    # the first Stack of a layout gets the full check, the next ones the check of their
+    # numbers: a NaN on a later tick must still be refused, naming the objective
+    from bench.contract import ContractError
+
+    builder = StackBuilder(RobotKinematics(variant))
+    for _ in range(3):
+        _build(builder)
+    plan = builder.computer.last_buffers[2]
+    value_entries, _ = builder.computer.slot_rows(plan)["ee_position"]
+    _poisoned_kernel(monkeypatch, value_entries.start + 1)
+    with pytest.raises(ContractError, match="non-finite entries in ee_position"):
+        _build(builder)
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"dt": 0.0}, "dt must be a positive"),
+        ({"dt": math.nan}, "dt must be a positive"),
+        ({"v_held": np.full(4, math.nan)}, "v_measured / v_held"),
+        ({"v_held": np.zeros(3)}, r"v_held has shape \(3,\)"),
+    ],
+)
+def test_bad_arguments_after_the_first_build_are_refused(change: dict, match: str) -> None:
+    from bench.contract import ContractError
+
+    builder = StackBuilder(RobotKinematics("4dof"))
+    for _ in range(2):
+        _build(builder)
+    args = {"dt": 0.01, "vehicle_tick": True, "v_held": np.zeros(4), "time": 0.0, **change}
+    with pytest.raises(ContractError, match=match):
+        builder.build(paper_start_estimate(), **args)
+
+
+def test_the_built_stack_reads_as_validated() -> None:
+    builder = StackBuilder(RobotKinematics("4dof"))
+    stacks = [_build(builder) for _ in range(3)]
+    assert all(s.validate for s in stacks)
