@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -44,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from bench import registry
-from bench.contract import Stack
+from bench.contract import Command, Stack
 from bench.options import OneLineParser, OptionError, check_out_file, option_type
 from bench.scenario import Episode
 from bench.testing import LevelSpec, paper_like_specs, random_stack
@@ -358,8 +359,9 @@ point's repeat count is recorded beside its median."""
 COST_MIN_REPEATS = 5
 
 
-def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int]:
-    """Median solve time [us] (NaN when the last solve failed) and the repeats it took.
+def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]:
+    """Median solve time [us] (NaN when the last solve failed), the repeats it took and the
+    failed solve's reason ("" when it solved).
 
     A first call over ``COST_BUDGET_S * COST_MIN_REPEATS`` is the point itself (1 repeat):
     weighted_qp's slack form at 40 levels took over 2 minutes a solve here.
@@ -370,7 +372,7 @@ def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int]:
     cmd = m.solve(stack)  # first call: caches, warm starts
     first = time.perf_counter() - t0
     if first > COST_BUDGET_S * COST_MIN_REPEATS:
-        return (first * 1e6 if cmd.ok else float("nan")), 1
+        return (first * 1e6 if cmd.ok else float("nan")), 1, _reason(cmd)
     t0 = time.perf_counter()
     m.solve(stack)
     single = time.perf_counter() - t0
@@ -381,7 +383,12 @@ def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int]:
         t0 = clock()
         cmd = m.solve(stack)
         times[k] = clock() - t0
-    return (float(np.median(times) / 1e3) if cmd.ok else float("nan")), reps
+    return (float(np.median(times) / 1e3) if cmd.ok else float("nan")), reps, _reason(cmd)
+
+
+def _reason(cmd: Command) -> str:
+    """A failed Command's reason in one line ("" when it solved)."""
+    return "" if cmd.ok else " ".join((cmd.reason or "failed without a reason").split())
 
 
 def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
@@ -405,8 +412,9 @@ def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
         row: dict[str, Any] = {}
         for key, stacks in (("levels", by_levels), ("columns", by_cols)):
             points = [_cost_point(st, name, repeats) for st in stacks.values()]
-            row[f"{key}_us"] = [t for t, _ in points]
-            row[f"{key}_repeats"] = [k for _, k in points]
+            row[f"{key}_us"] = [t for t, _, _ in points]
+            row[f"{key}_repeats"] = [k for _, k, _ in points]
+            row[f"{key}_reasons"] = [why for _, _, why in points]
         row["levels_exponent"] = _fit(COST_LEVELS, row["levels_us"])
         row["columns_exponent"] = _fit(COST_COLUMNS, row["columns_us"])
         out["methods"][name] = row
@@ -423,7 +431,24 @@ def format_cost_table(cc: dict[str, Any]) -> str:
         lines.append(
             f"{name:<24} {a} {r['levels_exponent']:>5.2f}  {b} {r['columns_exponent']:>5.2f}"
         )
+    failed = cost_failures(cc)
+    if failed:
+        lines.append("failed points (nan above):")
+        lines += [f"  {name} at {size}: {why}" for name, size, why in failed]
     return "\n".join(lines)
+
+
+def cost_failures(cc: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """``(method, size, reason)`` of every failed cost point ("20 levels", "40 columns"),
+    in method order; points recorded before reasons were (no ``*_reasons`` key) say so."""
+    out = []
+    for name, r in sorted(cc["methods"].items()):
+        for key, unit in (("levels", "levels"), ("columns", "columns")):
+            reasons = r.get(f"{key}_reasons") or [""] * len(cc[key])
+            for size, t, why in zip(cc[key], r[f"{key}_us"], reasons, strict=True):
+                if not math.isfinite(t):
+                    out.append((name, f"{size} {unit}", why or "reason not recorded"))
+    return out
 
 
 SECTIONS = ("methods", "stack", "world", "run", "cost")

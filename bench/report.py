@@ -469,11 +469,23 @@ def cost_section(root: Path) -> str:
         "growing the number of levels at 11 columns and the number of columns at 10 levels; "
         "the exponent is the slope of log time against log size (from `perf.json`, written "
         "by `python -m bench perf --sections cost --json <folder>/perf.json`). A dash marks a "
-        "size where the method's solve failed (the README's CPU-time paragraph says why where "
-        "it is traced); the figure leaves the `.numpy` references out.\n\n"
+        "size where the method's solve failed, with its reason below the table; the figure "
+        "leaves the `.numpy` references out.\n\n"
         + md_table(pd.DataFrame(rows))
+        + _cost_failures_text(cc)
         + f"\n![cost curves]({fig.relative_to(root)})\n"
     )
+
+
+def _cost_failures_text(cc: dict[str, Any]) -> str:
+    """The failed cost points as a list (method, size, the solve's reason), or ""."""
+    from bench.perf import cost_failures
+
+    failed = cost_failures(cc)
+    if not failed:
+        return ""
+    items = "".join(f"- `{name}` at {size}: {why}\n" for name, size, why in failed)
+    return "\nFailed points:\n\n" + items
 
 
 def _plugin_sections(root: Path, table: pd.DataFrame) -> list[str]:

@@ -67,10 +67,38 @@ def test_the_report_shows_the_cost_table_with_failed_points_as_dashes(tmp_path):
     from bench.report import cost_section
 
     cc = cost_curves(["simetti"], repeats=3)
+    assert cc["methods"]["simetti"]["levels_reasons"] == ["", "", "", ""]
     cc["methods"]["simetti"]["levels_us"][2] = float("nan")  # a failed point
+    cc["methods"]["simetti"]["levels_reasons"][2] = "simetti: numerical failure (level 3)"
     (tmp_path / "perf.json").write_text(json.dumps({"cost": cc}))
     text = cost_section(tmp_path)
     assert text.startswith("## Cost growth")
     row = next(line for line in text.splitlines() if line.startswith("| simetti |"))
     assert row.split("|")[4].strip() == "-"  # the 20-level column
+    assert "- `simetti` at 20 levels: simetti: numerical failure (level 3)" in text
     assert (tmp_path / "figures" / "cost_curves.png").stat().st_size > 0
+
+
+def test_a_failed_cost_point_records_the_solve_reason_and_old_records_say_it_is_missing(
+    monkeypatch,
+):
+    from bench import registry
+    from bench.contract import Command, Method
+    from bench.perf import _cost_point, cost_failures, default_stack
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # undone after
+    monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
+
+    @registry.register_method("test_cost_fails", family="test", description="fails every solve")
+    class Fails(Method):
+        def solve(self, stack):
+            return Command.failure(stack, "no answer\n  on purpose")
+
+    t, reps, why = _cost_point(default_stack(), "test_cost_fails", 3)
+    assert math.isnan(t) and reps >= 1 and why == "no answer on purpose"
+    old = {
+        "levels": [5, 10],
+        "columns": [11],
+        "methods": {"m": {"levels_us": [1.0, float("nan")], "columns_us": [2.0]}},
+    }
+    assert cost_failures(old) == [("m", "10 levels", "reason not recorded")]
