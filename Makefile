@@ -44,7 +44,7 @@ venv: $(STAMP)
 
 # The default suite in two worker processes (one a core), each test file in one worker.
 # `bench warm` first compiles every numba kernel once into the cache, in two processes
-# (80 to 105 s on a fresh clone here, 7 s when the cache is warm); without it each test worker
+# (1 to 1.75 min on a fresh clone here, 7 s when the cache is warm); without it each test worker
 # compiles every kernel it meets. A failure there is named and the tests still run.
 test: $(STAMP)
 	-$(PY) -m bench warm --workers 2
