@@ -175,7 +175,7 @@ class Recorder:
         Rows with the same keys in the same order (a run has a few such groups: the ticks
         with and without a fidelity sample) are transposed group by group with ``zip``
         instead of one dictionary lookup per cell; the lists handed to pandas hold the very
-        objects recorded, so the frame is the same (about 0.4 s less on a 60 s run here).
+        objects recorded, so the frame is the same (0.58 -> 0.42 s for a 60 s run here).
         """
         rows = self.rows
         if not rows:
