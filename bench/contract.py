@@ -341,16 +341,35 @@ class Stack:
         """
         vs: list[Array] = [np.asarray(self.v_measured), np.asarray(self.v_held)]
         if vals and len(set(map(id, map(_BASE, chain(vals, jacs))))) == 1:
-            base = vals[0].base
-            if (
-                isinstance(base, np.ndarray)
-                and base.dtype == np.float64
-                and np.isfinite(base).all()
-                and math.isfinite(sum(vs[0].tolist()) + sum(vs[1].tolist()))
-            ):
+            if self._finite_base(vals[0].base):
                 return True
         return bool(
             np.isfinite(np.concatenate(vals + vs)).all() and np.isfinite(np.concatenate(jacs)).all()
+        )
+
+    def _finite_base(self, base: object) -> bool:
+        """True when ``base`` is a float64 array with only finite entries and v_measured and
+        v_held are finite (a sum that overflows says False: the slow test then decides)."""
+        vm, vh = np.asarray(self.v_measured), np.asarray(self.v_held)
+        return (
+            isinstance(base, np.ndarray)
+            and base.dtype == np.float64
+            and bool(np.isfinite(base).all())
+            and math.isfinite(sum(vm.tolist()) + sum(vh.tolist()))
+        )
+
+    def numbers_pass(self, base: Array) -> bool:
+        """True when :meth:`check` would pass, for a Stack whose objectives' shapes passed it
+        before and whose values and Jacobians are all views of ``base`` (a builder's buffer
+        of a known layout): ``dt``, the shapes of v_measured and v_held, and finiteness.
+        False means "run :meth:`check`", which gives the reason."""
+        nv = (self.n_vehicle,)
+        return (
+            math.isfinite(self.dt)
+            and self.dt > 0.0
+            and np.asarray(self.v_measured).shape == nv
+            and np.asarray(self.v_held).shape == nv
+            and self._finite_base(base)
         )
 
     def check(self) -> None:

@@ -443,11 +443,11 @@ def cost_failures(cc: dict[str, Any]) -> list[tuple[str, str, str]]:
     in method order; points recorded before reasons were (no ``*_reasons`` key) say so."""
     out = []
     for name, r in sorted(cc["methods"].items()):
-        for key, unit in (("levels", "levels"), ("columns", "columns")):
+        for key in ("levels", "columns"):
             reasons = r.get(f"{key}_reasons") or [""] * len(cc[key])
             for size, t, why in zip(cc[key], r[f"{key}_us"], reasons, strict=True):
                 if not math.isfinite(t):
-                    out.append((name, f"{size} {unit}", why or "reason not recorded"))
+                    out.append((name, f"{size} {key}", why or "reason not recorded"))
     return out
 
 

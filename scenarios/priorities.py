@@ -30,7 +30,6 @@ or a dict ``{"centralized": [...], "arm": [...], "vehicle": [...]}`` (e.g. from 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -415,27 +414,17 @@ class StackBuilder:
 
         The shapes of a Stack built from the compiled objectives' buffers are fixed by the
         buffers' layout (``plan``): the first Stack of each layout gets the full check; later
-        ones (with ``fast``) only need their numbers checked: one finiteness test of the
-        buffer every value and Jacobian is a view of, ``dt``, and ``v_measured`` and
-        ``v_held`` (shape and finiteness). Anything else, or any doubt, runs the full
+        ones (with ``fast``) only their numbers (:meth:`Stack.numbers_pass` on the buffer
+        every value and Jacobian is a view of). Anything else, or any doubt, runs the full
         check, which raises the contract's error (about 70 us of a 300 us build here).
         """
         if bufs is not None and self.fast:
             vals, jac, plan = bufs
             base = vals.base
-            v_meas, v_held = stack.v_measured, stack.v_held
             if (
                 self._checked.get(id(plan)) is plan
-                and v_meas is not None
-                and v_held is not None
-                and isinstance(base, np.ndarray)
                 and jac.base is base
-                and base.dtype == np.float64
-                and v_held.shape == v_meas.shape == (stack.n_vehicle,)
-                and math.isfinite(stack.dt)
-                and stack.dt > 0.0
-                and np.isfinite(base).all()
-                and math.isfinite(sum(v_meas.tolist()) + sum(v_held.tolist()))
+                and stack.numbers_pass(base)
             ):
                 return
         stack.check()
