@@ -240,11 +240,16 @@ def time_methods(
         calibration_us (probe before and after, averaged), repeats.
     """
     methods = {}
+    failed: dict[str, str] = {}  # a method that raised: its reason; the others go on
     for name in names:
-        m = registry.resolve_method(name).make()
-        m.setup(stack)
-        for _ in range(warmup):
-            m.solve(stack)
+        try:
+            m = registry.resolve_method(name).make()
+            m.setup(stack)
+            for _ in range(warmup):
+                m.solve(stack)
+        except Exception as exc:
+            failed[name] = _raised(exc)
+            continue
         methods[name] = m
     probe_before = calibration_probe()
     times = {name: np.empty(repeats) for name in methods}
@@ -252,17 +257,22 @@ def time_methods(
     clock = time.perf_counter_ns
     block = max(1, min(int(block), repeats))
     for k0 in range(0, repeats, block):
-        for name, m in methods.items():
+        for name, m in list(methods.items()):
             tt = times[name]
-            for k in range(k0, min(k0 + block, repeats)):
-                t0 = clock()
-                cmd = m.solve(stack)
-                tt[k] = clock() - t0
+            try:
+                for k in range(k0, min(k0 + block, repeats)):
+                    t0 = clock()
+                    cmd = m.solve(stack)
+                    tt[k] = clock() - t0
+            except Exception as exc:
+                failed[name] = _raised(exc)
+                del methods[name], times[name]
+                continue
             ok[name] = cmd.ok
     probe = 0.5 * (probe_before + calibration_probe())
     med = {n: float(np.median(t) / 1e3) for n, t in times.items()}
     ref = med.get(reference_method(), float("nan"))
-    return [
+    rows = [
         {
             "name": n,
             "median_us": med[n],
@@ -275,17 +285,38 @@ def time_methods(
         }
         for n, t in times.items()
     ]
+    nan = float("nan")
+    return rows + [
+        {
+            "name": n,
+            "median_us": nan,
+            "p99_us": nan,
+            "min_us": nan,
+            "ok": False,
+            "reason": why,
+            "ratio_to_reference": nan,
+            "calibration_us": probe,
+            "repeats": 0,
+        }
+        for n, why in failed.items()
+    ]
+
+
+def _raised(exc: Exception) -> str:
+    """A method's exception as a perf failure reason (one line)."""
+    return f"raised {type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """The records as a fixed-width text table."""
     ref = reference_method()
     lines = [f"{'method':<24} {'median us':>10} {'p99 us':>10} {'x ' + ref:>12} {'ok':>4}"]
-    for r in sorted(rows, key=lambda r: r["median_us"]):
+    for r in sorted(rows, key=lambda r: (math.isnan(r["median_us"]), r["median_us"])):
         lines.append(
             f"{r['name']:<24} {r['median_us']:>10.1f} {r['p99_us']:>10.1f} "
             f"{r['ratio_to_reference']:>12.2f} {'yes' if r['ok'] else 'no':>4}"
         )
+    lines += [f"failed: {r['name']}: {r['reason']}" for r in rows if r.get("reason")]
     if rows:
         probe = rows[0]["calibration_us"]
         lines.append(f"calibration probe: {probe:.2f} us")
@@ -366,6 +397,14 @@ def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]
     A first call over ``COST_BUDGET_S * COST_MIN_REPEATS`` is the point itself (1 repeat):
     weighted_qp's slack form at 40 levels took over 2 minutes a solve here.
     """
+    try:
+        return _timed_point(stack, name, repeats)
+    except Exception as exc:  # a method that raises: its point failed, the others go on
+        return float("nan"), 0, _raised(exc)
+
+
+def _timed_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]:
+    """:func:`_cost_point` for a method that does not raise."""
     m = registry.resolve_method(name).make()
     m.setup(stack)
     t0 = time.perf_counter()

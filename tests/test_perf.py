@@ -102,3 +102,34 @@ def test_a_failed_cost_point_records_the_solve_reason_and_old_records_say_it_is_
         "methods": {"m": {"levels_us": [1.0, float("nan")], "columns_us": [2.0]}},
     }
     assert cost_failures(old) == [("m", "10 levels", "reason not recorded")]
+
+
+def test_a_method_that_raises_is_a_failed_row_with_its_reason_and_the_others_are_timed(
+    monkeypatch,
+):
+    from bench import registry
+    from bench.contract import Command, Method
+    from bench.perf import _cost_point, default_stack, format_table, time_methods
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # undone after
+    monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
+
+    @registry.register_method("test_perf_raises", family="test", description="raises")
+    class Raises(Method):
+        calls = 0
+
+        def solve(self, stack):
+            Raises.calls += 1
+            if Raises.calls > 3:  # after setup and warm-up: inside the timed blocks
+                raise RuntimeError("broken\nplug-in")
+            return Command.from_y(np.zeros(stack.n), stack.n_arm)
+
+    rows = time_methods(default_stack(), ["test_perf_raises", "simetti"], 40, warmup=2, block=5)
+    by = {r["name"]: r for r in rows}
+    assert by["simetti"]["ok"] and math.isfinite(by["simetti"]["median_us"])
+    bad = by["test_perf_raises"]
+    assert not bad["ok"] and math.isnan(bad["median_us"])
+    assert bad["reason"] == "raised RuntimeError: broken plug-in"
+    assert "failed: test_perf_raises: raised RuntimeError: broken plug-in" in format_table(rows)
+    t, reps, why = _cost_point(default_stack(), "test_perf_raises", 3)
+    assert math.isnan(t) and reps == 0 and why.startswith("raised RuntimeError")
