@@ -332,44 +332,26 @@ class Stack:
         return out
 
     def _all_finite(self, vals: list[Array], jacs: list[Array]) -> bool:
-        """True when every value, Jacobian, v_measured and v_held entry is finite.
-
-        Fast path for builders that keep all values and Jacobians in one buffer (views of
-        one base array, as :class:`scenarios.priorities.StackBuilder` does): testing the
-        base tests every view. Otherwise, or when the base holds a non-finite number, one
-        test over the concatenated values and one over the concatenated Jacobians decide.
-        """
-        vs: list[Array] = [np.asarray(self.v_measured), np.asarray(self.v_held)]
-        if vals and len(set(map(id, map(_BASE, chain(vals, jacs))))) == 1:
-            if self._finite_base(vals[0].base):
-                return True
+        """Every value, Jacobian, v_measured, v_held entry finite (one buffer: one test)."""
+        one = vals and len(set(map(id, map(_BASE, chain(vals, jacs))))) == 1
+        if one and self.numbers_pass(vals[0].base):  # dt and shapes passed already
+            return True
+        vs = [np.asarray(self.v_measured), np.asarray(self.v_held)]
         return bool(
             np.isfinite(np.concatenate(vals + vs)).all() and np.isfinite(np.concatenate(jacs)).all()
         )
 
-    def _finite_base(self, base: object) -> bool:
-        """True when ``base`` is a float64 array with only finite entries and v_measured and
-        v_held are finite (a sum that overflows says False: the slow test then decides)."""
+    def numbers_pass(self, base: object) -> bool:
+        """:meth:`check`'s verdict for a Stack whose shapes passed it before and whose values
+        and Jacobians are views of ``base`` (a builder's buffer); False: run :meth:`check`."""
         vm, vh = np.asarray(self.v_measured), np.asarray(self.v_held)
         return (
-            isinstance(base, np.ndarray)
+            0.0 < self.dt < math.inf  # False for NaN
+            and vm.shape == vh.shape == (self.n_vehicle,)
+            and isinstance(base, np.ndarray)
             and base.dtype == np.float64
             and bool(np.isfinite(base).all())
             and math.isfinite(sum(vm.tolist()) + sum(vh.tolist()))
-        )
-
-    def numbers_pass(self, base: Array) -> bool:
-        """True when :meth:`check` would pass, for a Stack whose objectives' shapes passed it
-        before and whose values and Jacobians are all views of ``base`` (a builder's buffer
-        of a known layout): ``dt``, the shapes of v_measured and v_held, and finiteness.
-        False means "run :meth:`check`", which gives the reason."""
-        nv = (self.n_vehicle,)
-        return (
-            math.isfinite(self.dt)
-            and self.dt > 0.0
-            and np.asarray(self.v_measured).shape == nv
-            and np.asarray(self.v_held).shape == nv
-            and self._finite_base(base)
         )
 
     def check(self) -> None:

@@ -20,11 +20,12 @@ Scenarios and methods come from the registries: the first scenario tagged ``perf
   time (target <= 2 s), the harness's share beyond world stepping, Stack building and
   solve (target <= 10 %), and one control tick (Stack build and solve, from the run's
   trace) median and p99 [us] (target <= 60 us median).
-- ``cost``: median solve time of every method on synthetic stacks with the paper's
-  structure (:func:`scaled_specs`), growing the number of levels (5, 10, 20, 40 at 11
-  columns) and of columns (11, 20, 40 at 10 levels), with the fitted growth exponent
-  (slope of log time against log size) per method; each point's repeats are cut to a
-  0.5 s budget (:data:`COST_BUDGET_S`, at least 5) and recorded.
+- ``cost`` (:mod:`bench.perf_cost`): median solve time of every method on synthetic stacks
+  with the paper's structure (:func:`~bench.perf_cost.scaled_specs`), growing the number of
+  levels (5, 10, 20, 40 at 11 columns) and of columns (11, 20, 40 at 10 levels), with the
+  fitted growth exponent (slope of log time against log size) per method; each point's
+  repeats are cut to a 0.5 s budget (:data:`~bench.perf_cost.COST_BUDGET_S`, at least 5)
+  and recorded, and a failed point's reason too.
 
 Everything runs in this process with one BLAS thread. No timed unit test checks these.
 Options are checked before anything runs (``--methods`` names resolved, ``--repeats`` and
@@ -45,10 +46,11 @@ from typing import Any
 import numpy as np
 
 from bench import registry
-from bench.contract import Command, Stack
+from bench.contract import Stack
 from bench.options import OneLineParser, OptionError, check_out_file, option_type
+from bench.perf_cost import _raised, calibration_probe, cost_curves, format_cost_table
 from bench.scenario import Episode
-from bench.testing import LevelSpec, paper_like_specs, random_stack
+from bench.testing import paper_like_specs, random_stack
 
 PERF_SCENARIO_TAG = "perf"
 """The Stack and closed-loop figures use the first scenario with this tag (``paper_sim``)."""
@@ -204,19 +206,6 @@ def time_run() -> dict[str, Any]:
     }
 
 
-def calibration_probe(repeats: int = 2000) -> float:
-    """Median time [us] of a fixed small workload (11x11 matmul + solve) on this host."""
-    rng = np.random.default_rng(0)
-    a = rng.standard_normal((11, 11)) + 11 * np.eye(11)
-    b = rng.standard_normal(11)
-    times = np.empty(repeats)
-    for k in range(repeats):
-        t0 = time.perf_counter_ns()
-        np.linalg.solve(a @ a.T, b)
-        times[k] = time.perf_counter_ns() - t0
-    return float(np.median(times) / 1e3)
-
-
 def time_methods(
     stack: Stack, names: Sequence[str], repeats: int = 2000, warmup: int = 20, block: int = 20
 ) -> list[dict[str, Any]]:
@@ -285,26 +274,21 @@ def time_methods(
         }
         for n, t in times.items()
     ]
+    return rows + [_failed_row(n, why, probe) for n, why in failed.items()]
+
+
+def _failed_row(name: str, why: str, probe: float) -> dict[str, Any]:
+    """:func:`time_methods`' record of a method that raised: NaN times and its reason."""
     nan = float("nan")
-    return rows + [
-        {
-            "name": n,
-            "median_us": nan,
-            "p99_us": nan,
-            "min_us": nan,
-            "ok": False,
-            "reason": why,
-            "ratio_to_reference": nan,
-            "calibration_us": probe,
-            "repeats": 0,
-        }
-        for n, why in failed.items()
-    ]
-
-
-def _raised(exc: Exception) -> str:
-    """A method's exception as a perf failure reason (one line)."""
-    return f"raised {type(exc).__name__}: {' '.join(str(exc).split())}"
+    times = {"median_us": nan, "p99_us": nan, "min_us": nan, "ratio_to_reference": nan}
+    return {
+        "name": name,
+        **times,
+        "ok": False,
+        "reason": why,
+        "calibration_us": probe,
+        "repeats": 0,
+    }
 
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
@@ -341,153 +325,6 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
                 )
             )
     return "\n".join(lines)
-
-
-def scaled_specs(levels: int, n_arm: int) -> list[LevelSpec]:
-    """The paper's structure grown to ``levels`` levels over ``n_arm`` arm columns.
-
-    The joint limits of every arm joint (2 n_arm rows, rank n_arm) on top; then scalar
-    inequalities alternating between vehicle and arm objectives (as the camera,
-    manipulability and elbow levels); then the end-effector position and attitude (3 + 3
-    rows) and the vehicle-motion level (4 rows) last, as in section 4.5.
-    """
-    if levels < 4:
-        raise ValueError(
-            f"levels must be >= 4 (limits, ee position, ee attitude, vehicle), got {levels}"
-        )
-    middle = [
-        LevelSpec(rows=1, kind=("upper", "lower")[i % 2], columns=("vehicle", "arm")[i % 2])
-        for i in range(levels - 4)
-    ]
-    return [
-        LevelSpec(rows=2 * n_arm, rank=n_arm, kind="mixed", columns="arm"),
-        *middle,
-        LevelSpec(rows=3, kind="equality"),
-        LevelSpec(rows=3, kind="equality"),
-        LevelSpec(rows=4, kind="equality", columns="vehicle"),
-    ]
-
-
-COST_LEVELS = (5, 10, 20, 40)
-COST_COLUMNS = (11, 20, 40)
-"""Problem sizes of the cost curves: levels at 11 columns, columns at 10 levels (a 4-DOF
-vehicle with 7, 16 and 36 arm joints: one to about five arms)."""
-
-
-def _fit(sizes: Sequence[float], times: Sequence[float]) -> float:
-    x, y = np.log(np.asarray(sizes, float)), np.log(np.asarray(times, float))
-    ok = np.isfinite(y)
-    return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
-
-
-COST_BUDGET_S = 0.5
-"""Timed wall per (method, size) point of the cost curves: a point's repeats are cut to fit
-it (never below :data:`COST_MIN_REPEATS`; a first call longer than the budget for those is
-the point itself, one repeat), so that the slowest methods at 40 levels cost one solve, not
-minutes (weighted_qp's slack form ran over 10 minutes per variant at 20 fixed repeats). Each
-point's repeat count is recorded beside its median."""
-
-COST_MIN_REPEATS = 5
-
-
-def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]:
-    """Median solve time [us] (NaN when the last solve failed), the repeats it took and the
-    failed solve's reason ("" when it solved).
-
-    A first call over ``COST_BUDGET_S * COST_MIN_REPEATS`` is the point itself (1 repeat):
-    weighted_qp's slack form at 40 levels took over 2 minutes a solve here.
-    """
-    try:
-        return _timed_point(stack, name, repeats)
-    except Exception as exc:  # a method that raises: its point failed, the others go on
-        return float("nan"), 0, _raised(exc)
-
-
-def _timed_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]:
-    """:func:`_cost_point` for a method that does not raise."""
-    m = registry.resolve_method(name).make()
-    m.setup(stack)
-    t0 = time.perf_counter()
-    cmd = m.solve(stack)  # first call: caches, warm starts
-    first = time.perf_counter() - t0
-    if first > COST_BUDGET_S * COST_MIN_REPEATS:
-        return (first * 1e6 if cmd.ok else float("nan")), 1, _reason(cmd)
-    t0 = time.perf_counter()
-    m.solve(stack)
-    single = time.perf_counter() - t0
-    reps = int(min(repeats, max(COST_MIN_REPEATS, COST_BUDGET_S / max(single, 1e-9))))
-    times = np.empty(reps)
-    clock = time.perf_counter_ns
-    for k in range(reps):  # the same instance, consecutive calls (time_methods' one block)
-        t0 = clock()
-        cmd = m.solve(stack)
-        times[k] = clock() - t0
-    return (float(np.median(times) / 1e3) if cmd.ok else float("nan")), reps, _reason(cmd)
-
-
-def _reason(cmd: Command) -> str:
-    """A failed Command's reason in one line ("" when it solved)."""
-    return "" if cmd.ok else " ".join((cmd.reason or "failed without a reason").split())
-
-
-def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
-    """Median solve time [us] of every method against the number of levels and of columns,
-    on synthetic stacks with the paper's structure, and the fitted growth exponents.
-
-    Each point takes ``repeats`` timed calls, or fewer to fit :data:`COST_BUDGET_S` (at
-    least :data:`COST_MIN_REPEATS`); ``levels_repeats`` / ``columns_repeats`` record them.
-    """
-    rng = np.random.default_rng(0)
-    by_levels = {L: random_stack(rng, scaled_specs(L, 7), n_arm=7) for L in COST_LEVELS}
-    by_cols = {n: random_stack(rng, scaled_specs(10, n - 4), n_arm=n - 4) for n in COST_COLUMNS}
-    out: dict[str, Any] = {
-        "levels": list(COST_LEVELS),
-        "columns": list(COST_COLUMNS),
-        "budget_s": COST_BUDGET_S,
-        "calibration_us": calibration_probe(),
-        "methods": {},
-    }
-    for name in names:
-        row: dict[str, Any] = {}
-        for key, stacks in (("levels", by_levels), ("columns", by_cols)):
-            points = [_cost_point(st, name, repeats) for st in stacks.values()]
-            row[f"{key}_us"] = [t for t, _, _ in points]
-            row[f"{key}_repeats"] = [k for _, k, _ in points]
-            row[f"{key}_reasons"] = [why for _, _, why in points]
-        row["levels_exponent"] = _fit(COST_LEVELS, row["levels_us"])
-        row["columns_exponent"] = _fit(COST_COLUMNS, row["columns_us"])
-        out["methods"][name] = row
-    return out
-
-
-def format_cost_table(cc: dict[str, Any]) -> str:
-    lv = " ".join(f"{L:>7}L" for L in cc["levels"])
-    cols = " ".join(f"{n:>7}c" for n in cc["columns"])
-    lines = [f"{'method':<24} {lv} {'exp':>5}  {cols} {'exp':>5}   [median us]"]
-    for name, r in sorted(cc["methods"].items(), key=lambda kv: kv[1]["levels_us"][0]):
-        a = " ".join(f"{t:>8.1f}" for t in r["levels_us"])
-        b = " ".join(f"{t:>8.1f}" for t in r["columns_us"])
-        lines.append(
-            f"{name:<24} {a} {r['levels_exponent']:>5.2f}  {b} {r['columns_exponent']:>5.2f}"
-        )
-    failed = cost_failures(cc)
-    if failed:
-        lines.append("failed points (nan above):")
-        lines += [f"  {name} at {size}: {why}" for name, size, why in failed]
-    return "\n".join(lines)
-
-
-def cost_failures(cc: dict[str, Any]) -> list[tuple[str, str, str]]:
-    """``(method, size, reason)`` of every failed cost point ("20 levels", "40 columns"),
-    in method order; points recorded before reasons were (no ``*_reasons`` key) say so."""
-    out = []
-    for name, r in sorted(cc["methods"].items()):
-        for key in ("levels", "columns"):
-            reasons = r.get(f"{key}_reasons") or [""] * len(cc[key])
-            for size, t, why in zip(cc[key], r[f"{key}_us"], reasons, strict=True):
-                if not math.isfinite(t):
-                    out.append((name, f"{size} {key}", why or "reason not recorded"))
-    return out
 
 
 SECTIONS = ("methods", "stack", "world", "run", "cost")

@@ -479,7 +479,7 @@ def cost_section(root: Path) -> str:
 
 def _cost_failures_text(cc: dict[str, Any]) -> str:
     """The failed cost points as a list (method, size, the solve's reason), or ""."""
-    from bench.perf import cost_failures
+    from bench.perf_cost import cost_failures
 
     failed = cost_failures(cc)
     if not failed:

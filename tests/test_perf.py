@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from bench.perf import (
+from bench.perf_cost import (
     COST_COLUMNS,
     COST_LEVELS,
     COST_MIN_REPEATS,
@@ -44,17 +44,17 @@ def test_cost_curves_give_a_time_per_size_and_an_exponent():
 
 
 def test_a_slow_method_has_its_repeats_cut_to_the_budget(monkeypatch):
-    import bench.perf as perf
+    import bench.perf_cost as perf_cost
 
-    monkeypatch.setattr(perf, "COST_BUDGET_S", 1e-3)  # 1 ms: tens of simetti solves
+    monkeypatch.setattr(perf_cost, "COST_BUDGET_S", 1e-3)  # 1 ms: tens of simetti solves
     r = cost_curves(["simetti"], repeats=500)["methods"]["simetti"]
     assert all(COST_MIN_REPEATS <= k < 500 for k in r["levels_repeats"]), r["levels_repeats"]
 
 
 def test_a_first_call_over_the_budget_is_the_point_itself(monkeypatch):
-    import bench.perf as perf
+    import bench.perf_cost as perf_cost
 
-    monkeypatch.setattr(perf, "COST_BUDGET_S", 1e-9)  # every solve is over budget
+    monkeypatch.setattr(perf_cost, "COST_BUDGET_S", 1e-9)  # every solve is over budget
     cc = cost_curves(["simetti"], repeats=50)
     r = cc["methods"]["simetti"]
     assert r["levels_repeats"] == [1] * len(COST_LEVELS)
@@ -84,7 +84,8 @@ def test_a_failed_cost_point_records_the_solve_reason_and_old_records_say_it_is_
 ):
     from bench import registry
     from bench.contract import Command, Method
-    from bench.perf import _cost_point, cost_failures, default_stack
+    from bench.perf import default_stack
+    from bench.perf_cost import _cost_point, cost_failures
 
     monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # undone after
     monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
@@ -109,7 +110,8 @@ def test_a_method_that_raises_is_a_failed_row_with_its_reason_and_the_others_are
 ):
     from bench import registry
     from bench.contract import Command, Method
-    from bench.perf import _cost_point, default_stack, format_table, time_methods
+    from bench.perf import default_stack, format_table, time_methods
+    from bench.perf_cost import _cost_point
 
     monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # undone after
     monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
