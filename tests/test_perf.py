@@ -79,18 +79,24 @@ def test_the_report_shows_the_cost_table_with_failed_points_as_dashes(tmp_path):
     assert (tmp_path / "figures" / "cost_curves.png").stat().st_size > 0
 
 
-def test_a_failed_cost_point_records_the_solve_reason_and_old_records_say_it_is_missing(
-    monkeypatch,
-):
+@pytest.fixture
+def register(monkeypatch):
+    """``register(name)``: a class decorator registering a test method, undone after."""
     from bench import registry
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
+    return lambda name: registry.register_method(name, family="test", description=name)
+
+
+def test_a_failed_cost_point_records_the_solve_reason_and_old_records_say_it_is_missing(
+    register,
+):
     from bench.contract import Command, Method
     from bench.perf import default_stack
     from bench.perf_cost import _cost_point, cost_failures
 
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # undone after
-    monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
-
-    @registry.register_method("test_cost_fails", family="test", description="fails every solve")
+    @register("test_cost_fails")
     class Fails(Method):
         def solve(self, stack):
             return Command.failure(stack, "no answer\n  on purpose")
@@ -106,17 +112,13 @@ def test_a_failed_cost_point_records_the_solve_reason_and_old_records_say_it_is_
 
 
 def test_a_method_that_raises_is_a_failed_row_with_its_reason_and_the_others_are_timed(
-    monkeypatch,
+    register,
 ):
-    from bench import registry
     from bench.contract import Command, Method
     from bench.perf import default_stack, format_table, time_methods
     from bench.perf_cost import _cost_point
 
-    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # undone after
-    monkeypatch.setattr(registry, "_SOURCES", dict(registry._SOURCES))
-
-    @registry.register_method("test_perf_raises", family="test", description="raises")
+    @register("test_perf_raises")
     class Raises(Method):
         calls = 0
 
