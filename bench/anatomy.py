@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -74,6 +75,7 @@ class JumpRecorder:
         self.heap: list[_Step] = []
         self.initial_step = 0.0
         self._prev: tuple[Stack, Command] | None = None
+        self._q_prev: list[float] = []
 
     def add(self, tick: int, stack: Stack, cmd: Command) -> None:
         """Record one tick (after the command passed its checks)."""
@@ -83,8 +85,10 @@ class JumpRecorder:
             self.initial_step = max(map(abs, q1)) if q1 else 0.0
         else:
             s0, c0 = self._prev
-            q0 = np.asarray(c0.qdot, dtype=float).tolist()
-            d = [abs(a - b) for a, b in zip(q1, q0, strict=True)]
+            q0 = self._q_prev  # the previous command's floats, kept from its tick
+            if len(q1) != len(q0):
+                raise ValueError(f"qdot has {len(q1)} entries after {len(q0)}")
+            d = list(map(abs, map(operator.sub, q1, q0)))
             size = max(d) if d else 0.0
             if len(self.heap) < self.keep or size > self.heap[0].size:
                 item = _Step(size, tick, {"s0": s0, "c0": c0, "s1": stack, "c1": cmd})
@@ -94,6 +98,7 @@ class JumpRecorder:
                 else:
                     heapq.heapreplace(self.heap, item)
         self._prev = (stack, cmd)
+        self._q_prev = q1
 
     def largest(self) -> list[_Step]:
         return sorted(self.heap, reverse=True)

@@ -261,18 +261,14 @@ class Stack:
         v_measured: (n_vehicle,) measured vehicle body twist [m/s, rad/s] (navigation).
         v_held: (n_vehicle,) vehicle command currently held by the vehicle controller.
         time: simulation time [s].
-        arm_levels: levels for the arm recursion of the DP coordinator (eqs. 46-49), or
-            None to use ``levels``.
-        vehicle_levels: levels for the vehicle recursion of the DP coordinator
-            (eqs. 50-54), or None to use ``levels``.
+        arm_levels: levels of the DP coordinator's arm recursion (eqs. 46-49); None: ``levels``.
+        vehicle_levels: levels of its vehicle recursion (eqs. 50-54); None: ``levels``.
         scene: the robot file and estimated configuration (:class:`Scene`), or None when
             the scenario does not supply them.
         in_action: for scenarios with action changes (approach, grasp, retreat), objective
-            name -> True when the objective belongs to the current action. Objectives
-            mapped to False are leaving (or not yet entering) the hierarchy and stay in the
-            Stack only for methods with ``transitions = True`` (task transitions, iCAT);
-            every other method receives a Stack without them. None: every objective is in
-            force.
+            name -> True when it belongs to the current action; objectives mapped to False
+            (leaving or not yet entering) stay only for methods with ``transitions = True``
+            (task transitions, iCAT), the others get a Stack without them. None: all in force.
         validate: check shapes and finiteness on construction (default True).
     """
 
@@ -450,7 +446,11 @@ class Command:
                 f"command has shapes qdot {q.shape}, v {v.shape}; expected "
                 f"({stack.n_arm},), ({stack.n_vehicle},)",
             )
-        if self.ok and not (np.isfinite(q).all() and np.isfinite(v).all()):
+        if self.ok and not (  # float64: Python's test per entry, a third of np.isfinite's
+            all(map(math.isfinite, q.tolist() + v.tolist()))
+            if q.dtype == v.dtype == np.float64
+            else np.isfinite(q).all() and np.isfinite(v).all()
+        ):
             return Command.failure(stack, "method returned non-finite velocities")
         return self
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 import time
 import traceback
 from collections.abc import Callable, Mapping
@@ -33,7 +34,7 @@ import pandas as pd
 from bench import registry
 from bench.anatomy import JumpRecorder, anatomy
 from bench.anatomy import summary as anatomy_summary
-from bench.contract import Command, Method, Oracle, Stack
+from bench.contract import GATHER_KEY, Command, Method, Oracle, Stack
 from bench.metrics import compute_metrics
 from bench.overrides import to_plain
 from bench.registry import MethodSpec
@@ -153,10 +154,82 @@ class RunResult:
 
 
 def _objective_summary(stack: Stack) -> dict[str, float]:
+    """Every objective's value (one row) or the norm of its vector, by name."""
     out: dict[str, float] = {}
     for o in stack.objectives():
         v = o.value
         out[o.name] = float(v[0]) if len(v) == 1 else math.sqrt(float(v @ v))
+    return out
+
+
+class ObjectiveSummary:
+    """The trace's ``obj/<name>`` columns of one tick: :func:`_objective_summary`'s numbers.
+
+    On the Stack builder's Stacks (a :data:`bench.contract.GATHER_KEY` entry: every value
+    a view of one buffer) the numbers are read from that buffer by offsets kept while the
+    entry's structure tokens are the same objects; offsets are accepted only after they
+    reproduced the direct summary exactly, keys and order included (a NaN or a value that
+    is not a view of the buffer keeps the direct path). Same numbers, about a quarter of
+    the cost (the objectives' tuple and a numpy scalar per objective were most of it).
+    """
+
+    def __init__(self) -> None:
+        self._tokens: tuple[object, ...] = ()
+        self._plan: list[tuple[str, int, int]] | None = None
+        self._keys: dict[str, str] = {}
+
+    def __call__(self, stack: Stack) -> dict[str, float]:
+        entry = stack.__dict__.get(GATHER_KEY)
+        tokens: tuple[object, ...] = ()
+        if entry is not None:
+            tokens = tuple(t[0] for t in entry[2].values())
+            plan = self._plan
+            if plan is not None and len(tokens) == len(self._tokens):
+                if all(map(operator.is_, tokens, self._tokens)):
+                    return _from_buffer(entry[0], plan)
+        keys = self._keys
+        out: dict[str, float] = {}
+        for name, val in _objective_summary(stack).items():
+            key = keys.get(name)
+            if key is None:
+                key = keys[name] = f"obj/{name}"
+            out[key] = val
+        self._plan = None
+        if entry is not None:
+            plan = _buffer_plan(stack, entry[0], keys)
+            if plan is not None and list(_from_buffer(entry[0], plan).items()) == list(out.items()):
+                self._tokens, self._plan = tokens, plan
+        return out
+
+
+def _buffer_plan(stack: Stack, buf: np.ndarray, keys: dict[str, str]) -> list[Any] | None:
+    """``(key, offset, rows)`` of every objective's value in ``buf``, or None when one is
+    not a contiguous view of it."""
+    plan = []
+    start = buf.__array_interface__["data"][0]
+    owner = buf if buf.base is None else buf.base
+    for o in stack.objectives():
+        v = o.value
+        if not (isinstance(v, np.ndarray) and v.ndim == 1 and v.dtype == buf.dtype):
+            return None
+        if v.base is not owner or (len(v) > 1 and v.strides != (8,)):
+            return None
+        off, rem = divmod(v.__array_interface__["data"][0] - start, 8)
+        if rem or off < 0 or off + len(v) > len(buf):
+            return None
+        plan.append((keys[o.name], off, len(v)))
+    return plan
+
+
+def _from_buffer(buf: np.ndarray, plan: list[tuple[str, int, int]]) -> dict[str, float]:
+    vals = buf.tolist()
+    out: dict[str, float] = {}
+    for key, i, m in plan:
+        if m == 1:
+            out[key] = vals[i]
+        else:
+            v = buf[i : i + m]  # the objective's own view: the same dot product, bit for bit
+            out[key] = math.sqrt(v.dot(v))  # numpy's DOUBLE_dot, as v @ v, with less dispatch
     return out
 
 
@@ -328,6 +401,8 @@ class _Loop:
         self.build_ns = 0
         self.v_held = np.zeros(episode.n_vehicle)
         self.jumps = JumpRecorder()
+        self.summary = ObjectiveSummary()
+        self._key_cache: tuple[list[str], list[tuple[str, str]], dict[str, str]] | None = None
 
     def fail(self, reason: str) -> None:
         self.status, self.reason = "failed", reason
@@ -384,24 +459,38 @@ class _Loop:
         truth = ep.observe()
         self.t_world += time.perf_counter() - tw
         row: dict[str, Any] = {"time": ep.time, "vehicle_tick": vt}
+        qkeys, vkeys, dkeys = self._keys(stack.n_arm)
         qdot = np.asarray(cmd.qdot, dtype=float).tolist()  # Python floats, one call
-        for j in range(stack.n_arm):
-            row[f"qdot_cmd/q{j + 1}"] = qdot[j]
+        row.update(zip(qkeys, qdot, strict=True))
         v_held = self.v_held.tolist()
         v_meas = np.asarray(stack.v_measured, dtype=float).tolist()
-        for j, name in enumerate(ep.twist_names):
-            row[f"v_cmd/{name}"] = v_held[j]
-            row[f"v_meas/{name}"] = v_meas[j]
+        for j, (kc, km) in enumerate(vkeys):
+            row[kc] = v_held[j]
+            row[km] = v_meas[j]
         row.update(truth)
-        for name, val in _objective_summary(stack).items():
-            row[f"obj/{name}"] = val
+        row.update(self.summary(stack))
         row["solve_ns"] = dt_ns
         row["solve_cpu_ns"] = cpu_ns
         row["build_ns"] = self.build_ns
         for key, val in cmd.diagnostics.items():
-            row[f"diag/{key}"] = float(val)
-        self.fidelity.sample(stack, cmd.y, row)
+            dk = dkeys.get(key)
+            if dk is None:
+                dk = dkeys[key] = f"diag/{key}"
+            row[dk] = float(val)
+        if self.fidelity.oracle is not None and stack.vehicle_tick:  # sample's own test
+            self.fidelity.sample(stack, cmd.y, row)
         self.rec.add(row)
+
+    def _keys(self, n_arm: int) -> tuple[list[str], list[tuple[str, str]], dict[str, str]]:
+        """The trace keys of the commands (made once per run) and of the diagnostics."""
+        if self._key_cache is None or len(self._key_cache[0]) != n_arm:
+            names = self.episode.twist_names
+            self._key_cache = (
+                [f"qdot_cmd/q{j + 1}" for j in range(n_arm)],
+                [(f"v_cmd/{x}", f"v_meas/{x}") for x in names],
+                {},
+            )
+        return self._key_cache
 
 
 def run(spec: RunSpec, on_tick: TickCallback | None = None) -> RunResult:
