@@ -23,19 +23,19 @@ from bench.runner import current_action
 from bench.testing import paper_like_specs, random_stack
 from methods.activation.arrays import FlatLevels, LayoutCache, flatten_levels, gather_source
 
-METHODS = ("simetti", "simetti_dp", "icat")
+METHODS = ("simetti", "simetti_dp", "icat", "set_based", "sns", "idv")
 
 
 def _pair(name: str) -> tuple[Any, Any]:
     """(method with the cache, the same method on the former path)."""
     fast = registry.resolve_method(name).make()
     former = registry.resolve_method(name).make()
-    if name == "simetti":
-        former._flat = _former_flatten
-    elif name == "simetti_dp":
+    if name == "simetti_dp":
         former._flat_arm = former._flat_vehicle = _former_flatten
-    else:
+    elif name == "icat":
         former._layouts = _NoLayouts()
+    else:
+        former._flat = _former_flatten
     return fast, former
 
 
@@ -135,7 +135,7 @@ def test_closed_loop_bit_identical(name: str) -> None:
         if name == "icat":
             (cache,) = fast._layouts.values()
         else:
-            cache = fast._flat if name == "simetti" else fast._flat_arm
+            cache = fast._flat_arm if name == "simetti_dp" else fast._flat
         if k == 0:
             layout = cache._layout
         assert cache._layout is layout  # the builder's ticks hit the cached layout

@@ -86,7 +86,7 @@ from numpy.typing import NDArray
 from bench.contract import Command, Level, Method, Stack
 from bench.params import Param
 from bench.registry import register_method
-from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, flatten_levels
+from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
 from methods.activation.functions import (
     compute_activation,
     compute_position,
@@ -341,6 +341,7 @@ class IDV(Method):
             ]
         )
         self._alpha_keys: dict[str, str] = {}
+        self._flat = LayoutCache()  # flatten_levels, layout kept while the structure holds
 
     def setup(self, stack: Stack) -> None:
         """Compile (or load from numba's cache) the kernel with one call on ``stack``."""
@@ -355,7 +356,7 @@ class IDV(Method):
     def _solve_numba(self, stack: Stack) -> Command:
         from methods.set_based._kernels import idv_kernel
 
-        flat = flatten_levels(stack.levels)
+        flat = self._flat(stack.levels, gather_source(stack, "levels"))
         if flat.jacobian.shape[1] != stack.n:
             return Command.failure(stack, f"idv: rows do not have n = {stack.n} columns")
         y = np.empty(stack.n)

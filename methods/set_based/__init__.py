@@ -109,7 +109,13 @@ import numpy as np
 from bench.contract import Command, Method, Stack
 from bench.params import Param
 from bench.registry import register_method, register_variant
-from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, flatten_levels
+from methods.activation.arrays import (
+    ROW_SCALING_CODES,
+    SHAPE_CODES,
+    LayoutCache,
+    flatten_levels,
+    gather_source,
+)
 from methods.activation.pinv import resolve_pinv_defaults
 from methods.activation.simetti import register_numpy_backend
 from methods.options import BACKEND, PINV_OPTIONS
@@ -260,6 +266,7 @@ class SetTaskMethod(Method):
         self._scale_keys: dict[str, str] = {}
         self._no_limits: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._colscales: dict[tuple[int, int], np.ndarray] = {}
+        self._flat = LayoutCache()  # flatten_levels, layout kept while the structure holds
         n_keys = (
             len(DIAG_KEYS) if self.inner_solver() == "sns" else DIAG_KEYS.index("sns_iterations")
         )
@@ -345,7 +352,7 @@ class SetTaskMethod(Method):
         from methods.set_based._kernels import set_based_kernel
 
         levels = stack.levels
-        flat = flatten_levels(levels)
+        flat = self._flat(levels, gather_source(stack, "levels"))
         n = stack.n
         if flat.jacobian.shape[1] != n:
             return Command.failure(stack, f"{self.label}: rows do not have n = {n} columns")
