@@ -202,7 +202,9 @@ class ObjectiveSummary:
         return out
 
 
-def _buffer_plan(stack: Stack, buf: np.ndarray, keys: dict[str, str]) -> list[Any] | None:
+def _buffer_plan(
+    stack: Stack, buf: np.ndarray, keys: dict[str, str]
+) -> list[tuple[str, int, int]] | None:
     """``(key, offset, rows)`` of every objective's value in ``buf``, or None when one is
     not a contiguous view of it."""
     plan = []
@@ -222,6 +224,8 @@ def _buffer_plan(stack: Stack, buf: np.ndarray, keys: dict[str, str]) -> list[An
 
 
 def _from_buffer(buf: np.ndarray, plan: list[tuple[str, int, int]]) -> dict[str, float]:
+    """The summary from ``buf`` by a plan of :func:`_buffer_plan` (later duplicates of a key
+    overwrite its value in place, as in the direct summary)."""
     vals = buf.tolist()
     out: dict[str, float] = {}
     for key, i, m in plan:
