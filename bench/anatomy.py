@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import heapq
 import math
-import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -74,8 +73,7 @@ class JumpRecorder:
         self.keep = keep
         self.heap: list[_Step] = []
         self.initial_step = 0.0
-        self._prev: tuple[Stack, Command] | None = None
-        self._q_prev: list[float] = []
+        self._prev: tuple[Stack, Command, list[float]] | None = None  # with qdot's floats
 
     def add(self, tick: int, stack: Stack, cmd: Command) -> None:
         """Record one tick (after the command passed its checks)."""
@@ -84,11 +82,8 @@ class JumpRecorder:
         if self._prev is None:
             self.initial_step = max(map(abs, q1)) if q1 else 0.0
         else:
-            s0, c0 = self._prev
-            q0 = self._q_prev  # the previous command's floats, kept from its tick
-            if len(q1) != len(q0):
-                raise ValueError(f"qdot has {len(q1)} entries after {len(q0)}")
-            d = list(map(abs, map(operator.sub, q1, q0)))
+            s0, c0, q0 = self._prev
+            d = [abs(a - b) for a, b in zip(q1, q0, strict=True)]
             size = max(d) if d else 0.0
             if len(self.heap) < self.keep or size > self.heap[0].size:
                 item = _Step(size, tick, {"s0": s0, "c0": c0, "s1": stack, "c1": cmd})
@@ -97,8 +92,7 @@ class JumpRecorder:
                     heapq.heappush(self.heap, item)
                 else:
                     heapq.heapreplace(self.heap, item)
-        self._prev = (stack, cmd)
-        self._q_prev = q1
+        self._prev = (stack, cmd, q1)
 
     def largest(self) -> list[_Step]:
         return sorted(self.heap, reverse=True)
