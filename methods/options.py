@@ -139,6 +139,13 @@ MAX_ITER = Param(
     type="int",
     low=1,
 )
+MAX_INNER_ITER = Param(
+    "max_inner_iter",
+    100,
+    "proxsuite's limit of inner iterations per outer one (max_iter_in)",
+    type="int",
+    low=1,
+)
 WARM_START = Param(
     "warm_start",
     True,

@@ -48,7 +48,13 @@ import numpy as np
 from bench.contract import Array, Command, Method, Stack
 from bench.params import Param
 from bench.registry import register_method, register_variant
-from methods.options import FORMULATION_OPTIONS, TupleParam, flag, qp_settings
+from methods.options import (
+    FORMULATION_OPTIONS,
+    MAX_INNER_ITER,
+    TupleParam,
+    flag,
+    qp_settings,
+)
 from methods.qp_formulation import (
     BadNumbersError,
     DenseQP,
@@ -87,6 +93,7 @@ WEIGHTED_PARAMS: tuple[Param, ...] = (
         regularization=1e-6,
         regularization_positive=True,
     ),
+    MAX_INNER_ITER,
     flag(
         "fallback",
         True,
@@ -183,7 +190,9 @@ def build_weighted_qp(
 )
 class WeightedQp(Method):
     """One weighted QP per tick (module docstring). Parameters: :data:`WEIGHTED_PARAMS`;
-    ``max_iter`` is DAQP's, ``warm_start`` proxsuite's."""
+    ``max_iter`` bounds DAQP's iterations and proxsuite's outer ones (with
+    ``max_inner_iter`` its inner ones: unbounded, a fallback solve at 20 levels of the cost
+    curves ran 10000 outer iterations, 159 s); ``warm_start`` is proxsuite's."""
 
     PARAMS = WEIGHTED_PARAMS
     perf_target_us: ClassVar[float | None] = None
@@ -281,6 +290,8 @@ class WeightedQp(Method):
             s = solver.settings
             s.eps_abs = self.params["tolerance"]
             s.eps_rel = 0.0
+            s.max_iter = self.params["max_iter"]
+            s.max_iter_in = self.params["max_inner_iter"]
             s.verbose = False
             s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             solver.init(qp.H, qp.g, None, None, C, lo, up)

@@ -227,6 +227,21 @@ def test_weighted_qp_respects_hard_joint_limit_rates(solver: str) -> None:
         assert (cy >= t0.l - 1e-6).all() and (cy <= t0.u + 1e-6).all()
 
 
+def test_weighted_qp_bounds_proxsuites_iterations() -> None:
+    """proxsuite (as the solver and as DAQP's fallback) stops at ``max_iter`` outer
+    iterations and ``max_inner_iter`` inner ones: unbounded, one fallback solve on the cost
+    curves' 20-level stack ran 10000 outer iterations (159 s)."""
+    stack = random_stack(np.random.default_rng(3), paper_like_specs())
+    free = make_method("weighted_qp", solver="proxsuite")
+    assert free.solve(stack).ok
+    settings = free._prox[1].settings
+    assert (settings.max_iter, settings.max_iter_in) == (1000, 100)
+    m = make_method("weighted_qp", solver="proxsuite", max_iter=1, max_inner_iter=1)
+    cmd = m.solve(stack)
+    assert not cmd.ok and "MAX_ITER_REACHED" in cmd.reason
+    assert make_method("weighted_qp", max_inner_iter=7).params["max_inner_iter"] == 7
+
+
 def test_weighted_qp_does_not_keep_strict_priorities() -> None:
     rng = np.random.default_rng(11)
     stack = random_stack(rng, [LevelSpec(rows=3), LevelSpec(rows=3, conflict_with=0)])

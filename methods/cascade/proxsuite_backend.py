@@ -26,7 +26,7 @@ from methods.cascade.driver import (
     CascadeMethod,
 )
 from methods.cascade.frozen import Frozen, build_cascade_qp
-from methods.options import qp_settings
+from methods.options import MAX_INNER_ITER, qp_settings
 from methods.qp_formulation import LevelTask
 
 WARM_MAX_ITER = 50
@@ -47,13 +47,7 @@ PROXSUITE_PARAMS: tuple[Param, ...] = (
         "which cannot be met when the level's rows reach norms of 1e3)",
         low=0.0,
     ),
-    Param(
-        "max_inner_iter",
-        100,
-        "proxsuite's limit of inner iterations per outer one (max_iter_in)",
-        type="int",
-        low=1,
-    ),
+    MAX_INNER_ITER,
 )
 
 
