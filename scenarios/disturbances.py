@@ -53,12 +53,14 @@ class GaussMarkov:
         self._b = self.sigma * math.sqrt(1.0 - self._a * self._a)
         self._rng = rng
         self.x = self.sigma * rng.standard_normal(self.sigma.shape[0])
+        self._n = np.empty(self.sigma.shape[0])  # the draw's buffer (the same stream)
 
     def update(self) -> Array:
         """Advance one period and return the state (the internal array; do not mutate)."""
-        n = self._rng.standard_normal(self.sigma.shape[0])
+        n = self._rng.standard_normal(out=self._n)
+        n *= self._b
         self.x *= self._a
-        self.x += self._b * n
+        self.x += n
         return self.x
 
 

@@ -31,7 +31,7 @@ TWIST = ("u", "v", "w", "p", "q", "r")
 
 
 def _rpy(quat: Array) -> tuple[float, float, float]:
-    w, x, y, z = (float(c) for c in quat)
+    w, x, y, z = quat.tolist()
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -39,7 +39,8 @@ def _rpy(quat: Array) -> tuple[float, float, float]:
 
 
 def _rot_angle(r: Array) -> float:
-    c = (float(np.trace(r)) - 1.0) / 2.0
+    e = r.ravel().tolist()
+    c = (e[0] + e[4] + e[8] - 1.0) / 2.0  # the trace, summed in np.trace's order
     return math.acos(max(-1.0, min(1.0, c)))
 
 
@@ -162,12 +163,13 @@ class UvmsEpisode(Episode):
         row["att/roll"], row["att/pitch"], row["att/yaw"] = _rpy(truth.vehicle_quat)
         goal = truth.object_rotation @ self._grasp_rot
         target = truth.object_position + truth.object_rotation @ self._grasp_off
-        row["ee_pos_err"] = float(np.linalg.norm(truth.ee_position - target))
+        gap = truth.ee_position - target
+        row["ee_pos_err"] = math.sqrt(gap.dot(gap))  # = np.linalg.norm, bit for bit
         row["ee_rot_err"] = _rot_angle(goal.T @ truth.ee_rotation)
         row["in_cone"] = bool(truth.in_cone)
         row["occluded"] = bool(truth.occluded)
         row["vision"] = self._est.vision if self._est is not None else True
-        row["current"] = float(np.linalg.norm(truth.current))
+        row["current"] = math.sqrt(truth.current.dot(truth.current))
         if self.actions is not None:
             row.update(self.actions.trace_columns())
         return row

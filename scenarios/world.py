@@ -71,7 +71,7 @@ from scenarios.world_config import (
     WorldConfig,
 )
 from scenarios.world_queries import WorldQueries
-from scenarios.world_sensing import WorldSensing
+from scenarios.world_sensing import WorldSensing, consecutive_index
 
 Array = NDArray[np.float64]
 
@@ -180,6 +180,10 @@ class World(WorldSensing, WorldQueries):
         self._cos_half = math.cos(c.vision.half_angle)
 
         self.data = mujoco.MjData(m)
+        self._bind_views()
+        self._wind = m.opt.wind
+        self._ctrl = self.data.ctrl
+        self._vehicle_ctrl = consecutive_index(self._vehicle_act)
         self._geomid = np.zeros(1, dtype=np.int32)
         self._arm_ctrl = slice(int(self._arm_act[0]), int(self._arm_act[0]) + 7)
         if not np.array_equal(self._arm_act, np.arange(self._arm_act[0], self._arm_act[0] + 7)):
@@ -381,26 +385,26 @@ class World(WorldSensing, WorldQueries):
                 None keeps the held command.
         """
         qd = np.asarray(qdot_cmd, dtype=float)
-        if qd.shape != (7,) or not np.isfinite(qd).all():
+        if qd.shape != (7,) or not all(map(math.isfinite, qd.tolist())):
             raise ValueError(f"qdot_cmd must be 7 finite joint rates [rad/s], got {qdot_cmd!r}")
         if v_cmd is not None:
             vc = np.asarray(v_cmd, dtype=float)
-            if vc.shape != (self.n_vehicle,) or not np.isfinite(vc).all():
+            if vc.shape != (self.n_vehicle,) or not all(map(math.isfinite, vc.tolist())):
                 raise ValueError(
                     f"v_cmd must be {self.n_vehicle} finite body-twist components "
                     f"{[TWIST_NAMES[i] for i in self.vehicle_dofs]}, got {v_cmd!r}"
                 )
             self._v_cmd[:] = vc
-        m, d = self.model, self.data
+        m, d, ctrl = self.model, self.data, self._ctrl
         self._qdot_cmd[:] = qd
         self._monitor.check_commands(self.time, qd, self._v_cmd)
         if self._arm_ki > 0.0:
             ai = self._arm_integral
-            ai += (qd - d.qvel[self._arm_dof]) * self.arm_dt
+            ai += (qd - self._qvel[self._arm_qdot_ix]) * self.arm_dt
             np.clip(ai, -self._arm_int_limit, self._arm_int_limit, out=ai)
-            d.ctrl[self._arm_ctrl] = qd + self._arm_ki * ai
+            ctrl[self._arm_ctrl] = qd + self._arm_ki * ai
         else:
-            d.ctrl[self._arm_ctrl] = qd
+            ctrl[self._arm_ctrl] = qd
         # vehicle servo: tracking error on the command, then the integral term (PI servo)
         v_ref = self._tracking.update(self._v_cmd)
         if self._ki_over_kv > 0.0:
@@ -408,16 +412,16 @@ class World(WorldSensing, WorldQueries):
             err = v_ref - twist[self._dof_idx]
             self._integral += err * self.arm_dt
             np.clip(self._integral, -self._int_limit, self._int_limit, out=self._integral)
-            d.ctrl[self._vehicle_act] = v_ref + self._ki_over_kv * self._integral
+            ctrl[self._vehicle_ctrl] = v_ref + self._ki_over_kv * self._integral
         else:
-            d.ctrl[self._vehicle_act] = v_ref
+            ctrl[self._vehicle_ctrl] = v_ref
         mujoco.mj_step(m, d, nstep=self._substeps)
         # poses of the new state (mj_step leaves them one substep behind qpos); this does
         # not change the dynamics, which recompute everything from qpos and qvel.
         mujoco.mj_kinematics(m, d)
         self._tick += 1
         self._truth = None
-        m.opt.wind[:] = self._current.update()
+        self._wind[:] = self._current.update()
         k = self._tick
         self._sample_sensors(
             k % self._encoder_every == 0, k % self._nav_every == 0, k % self._vision_every == 0

@@ -10,6 +10,7 @@ servos are in :mod:`scenarios.world`, which sets every attribute declared below.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -50,18 +51,40 @@ class WorldSensing:
         def time(self) -> float:
             """Simulation time [s] (World.time)."""
 
+    def _bind_views(self) -> None:
+        """Views of the MjData arrays read every tick, made once (``self.data`` lives as
+        long as the World; MuJoCo updates these buffers in place): each MjData attribute
+        access builds a new array object (about 1 us here), and consecutive indices become
+        slices (views, where an index array gathers a copy). The same numbers either way."""
+        d = self.data
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._v_lin, self._v_ang, self._quat_view = d.qvel[0:3], d.qvel[3:6], d.qpos[3:7]
+        self._p_vehicle = d.xpos[self._vehicle_body]
+        self._r_vehicle = d.xmat[self._vehicle_body].reshape(3, 3)
+        self._p_object = d.xpos[self._object_body]
+        self._r_object = d.xmat[self._object_body].reshape(3, 3)
+        self._p_camera = d.site_xpos[self._camera_site]
+        self._r_camera = d.site_xmat[self._camera_site].reshape(3, 3)
+        self._p_ee = d.site_xpos[self._ee_site]
+        self._r_ee = d.site_xmat[self._ee_site].reshape(3, 3)
+        self._arm_q_ix = consecutive_index(self._arm_qpos)
+        self._arm_qdot_ix = consecutive_index(self._arm_dof)
+        self._geom_body = self.model.geom_bodyid
+
+    def _quat(self) -> Array:
+        """(4,) the vehicle's attitude quaternion from qpos, normalized (a new array)."""
+        q = self._quat_view
+        return q / math.sqrt(q.dot(q))  # = np.linalg.norm(q), bit for bit
+
     def _twist(self) -> Array:
         """(6,) true body twist [u, v, w, p, q, r] of the vehicle (vehicle frame)."""
-        d = self.data
-        r = d.xmat[self._vehicle_body].reshape(3, 3)
         out = np.empty(6)
-        out[0:3] = r.T @ d.qvel[0:3]
-        out[3:6] = d.qvel[3:6]
+        out[0:3] = self._r_vehicle.T @ self._v_lin
+        out[3:6] = self._v_ang
         return out
 
     def _vehicle_pose(self) -> tuple[Array, Array]:
-        d = self.data
-        return d.xpos[self._vehicle_body], d.xmat[self._vehicle_body].reshape(3, 3)
+        return self._p_vehicle, self._r_vehicle
 
     def _view(self) -> tuple[Array, Array, bool, bool]:
         """True object pose in the camera frame and the view tests.
@@ -72,24 +95,20 @@ class WorldSensing:
             ``camera``), occluded (``mj_ray`` from the camera to the object centre, hull
             excluded, first hits a geom that is not the object).
         """
-        d = self.data
-        pc = d.site_xpos[self._camera_site]
-        rc = d.site_xmat[self._camera_site].reshape(3, 3)
-        po = d.xpos[self._object_body]
-        ro = d.xmat[self._object_body].reshape(3, 3)
-        delta = po - pc
-        dist = float(np.linalg.norm(delta))
+        pc, rc = self._p_camera, self._r_camera
+        delta = self._p_object - pc
+        dist = math.sqrt(delta.dot(delta))  # = np.linalg.norm(delta), bit for bit
         p_co = rc.T @ delta
-        r_co = rc.T @ ro
+        r_co = rc.T @ self._r_object
         in_cone = dist > 0.0 and p_co[2] >= self._cos_half * dist
         occluded = False
         if dist > 0.0:
             hit = mujoco.mj_ray(
-                self.model, d, pc, delta / dist, None, 1, self._vehicle_body, self._geomid
+                self.model, self.data, pc, delta / dist, None, 1, self._vehicle_body, self._geomid
             )
             g = int(self._geomid[0])
             if g >= 0 and 0.0 <= hit < dist:
-                occluded = int(self.model.geom_bodyid[g]) != self._object_body
+                occluded = int(self._geom_body[g]) != self._object_body
         return p_co, r_co, bool(in_cone), occluded
 
     def _restart_sensors(self) -> None:
@@ -102,27 +121,22 @@ class WorldSensing:
         self._sample_sensors(True, True, True)
 
     def _true_object_in_vehicle(self) -> tuple[Array, Array]:
-        d = self.data
         p, r = self._vehicle_pose()
-        po = d.xpos[self._object_body]
-        ro = d.xmat[self._object_body].reshape(3, 3)
-        return r.T @ (po - p), r.T @ ro
+        return r.T @ (self._p_object - p), r.T @ self._r_object
 
     def _sample_sensors(self, encoders: bool, nav: bool, vision: bool) -> None:
         """Sample the sensors due now; called after every change of the state (reset, set
         state, step), so the view tests of a vision sample also serve :meth:`truth`."""
-        d = self.data
         self._view_flags = None
         if encoders:
-            self._encoders.sample(d.qpos[self._arm_qpos])
+            self._encoders.sample(self._qpos[self._arm_q_ix])
         if nav or vision:
             p, r = self._vehicle_pose()
         if nav:
             t = self.time
             self._vision.propagate(p, r, self._nav.v_noise, t - self._nav_t)
             self._nav_t = t
-            quat = d.qpos[3:7] / np.linalg.norm(d.qpos[3:7])
-            self._nav.sample(p, r, quat, self._twist())
+            self._nav.sample(p, r, self._quat(), self._twist())
         if vision:
             p_co, r_co, in_cone, occluded = self._view()
             self._view_flags = (in_cone, occluded)
@@ -170,23 +184,30 @@ class WorldSensing:
         """Ground truth now (cached until the next step; do not mutate its arrays)."""
         if self._truth is not None:
             return self._truth
-        d = self.data
         flags = self._view_flags  # this state's view tests, when a vision sample made them
         in_cone, occluded = flags if flags is not None else self._view()[2:]
-        quat = d.qpos[3:7] / np.linalg.norm(d.qpos[3:7])
         self._truth = TrueState(
             time=self.time,
-            q=d.qpos[self._arm_qpos].copy(),
-            qdot=d.qvel[self._arm_dof].copy(),
-            vehicle_position=d.qpos[0:3].copy(),
-            vehicle_quat=quat,
+            q=self._qpos[self._arm_q_ix].copy(),
+            qdot=self._qvel[self._arm_qdot_ix].copy(),
+            vehicle_position=self._qpos[0:3].copy(),
+            vehicle_quat=self._quat(),
             v=self._twist(),
-            object_position=d.xpos[self._object_body].copy(),
-            object_rotation=d.xmat[self._object_body].reshape(3, 3).copy(),
-            ee_position=d.site_xpos[self._ee_site].copy(),
-            ee_rotation=d.site_xmat[self._ee_site].reshape(3, 3).copy(),
+            object_position=self._p_object.copy(),
+            object_rotation=self._r_object.copy(),
+            ee_position=self._p_ee.copy(),
+            ee_rotation=self._r_ee.copy(),
             current=self._current.value.copy(),
             in_cone=in_cone,
             occluded=occluded,
         )
         return self._truth
+
+
+def consecutive_index(index: NDArray[np.int64]) -> slice | NDArray[np.int64]:
+    """``index`` as a slice when its entries are consecutive (``a[slice]`` is a view, no
+    gather), else the index array itself; both select the same entries."""
+    i = np.asarray(index)
+    if i.size and np.array_equal(i, np.arange(i[0], i[0] + i.size)):
+        return slice(int(i[0]), int(i[0]) + i.size)
+    return i

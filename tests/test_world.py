@@ -23,6 +23,7 @@ from scenarios.world import (
     WorldConfigError,
 )
 from scenarios.world_config import world_fields
+from scenarios.world_sensing import consecutive_index
 
 # --- configuration errors ------------------------------------------------------------
 
@@ -184,6 +185,55 @@ def test_step_rejects_commands_of_the_wrong_shape() -> None:
         world.step(np.full(7, np.nan))
     with pytest.raises(ValueError, match=r"not a site; available: .*camera"):
         world.site_pose("periscope")
+
+
+def test_step_rejects_infinite_commands() -> None:
+    world = World(WorldConfig.ideal())
+    with pytest.raises(ValueError, match="finite"):
+        world.step(np.r_[np.zeros(6), np.inf])
+    with pytest.raises(ValueError, match="finite body-twist"):
+        world.step(np.zeros(7), np.r_[np.zeros(3), -np.inf])
+    world.step(np.full(7, 1e-300), np.zeros(world.n_vehicle))  # tiny but finite: accepted
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_truth_reads_the_current_mujoco_state_after_reset_set_state_and_steps(
+    variant: str,
+) -> None:
+    """The World reads MjData through views made once (``_bind_views``): every read must
+    follow MuJoCo's in-place updates (steps, reset, set_state), as a fresh read would."""
+    world = World(replace(WorldConfig(), variant=variant), seed=3)
+    d = world.data
+
+    def check() -> None:
+        t = world.truth()
+        q = d.qpos[3:7] / np.linalg.norm(d.qpos[3:7])
+        r = d.xmat[world._vehicle_body].reshape(3, 3)
+        assert np.array_equal(t.q, d.qpos[world._arm_qpos])
+        assert np.array_equal(t.qdot, d.qvel[world._arm_dof])
+        assert np.array_equal(t.vehicle_quat, q) and np.array_equal(t.vehicle_position, d.qpos[:3])
+        assert np.array_equal(t.v, np.r_[r.T @ d.qvel[0:3], d.qvel[3:6]])
+        assert np.array_equal(t.ee_position, d.site_xpos[world._ee_site])
+        assert np.array_equal(t.object_rotation, d.xmat[world._object_body].reshape(3, 3))
+        assert np.array_equal(world.model.opt.wind, world._current.value)
+
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        for _ in range(12):
+            world.step(0.2 * rng.standard_normal(7), 0.1 * rng.standard_normal(world.n_vehicle))
+        check()
+        world.reset(seed=int(rng.integers(100)))
+        check()
+        world.set_state(0.3 * rng.standard_normal(7), [1.0, 0.5, 4.0], [1.0, 0.1, 0.0, 0.2])
+        check()
+
+
+def test_consecutive_indices_become_slices_and_others_stay_index_arrays() -> None:
+    a = np.arange(10.0) * 1.5
+    for idx in ([3, 4, 5], [0], [2, 4, 5], [5, 4, 3], np.array([7, 8, 9])):
+        ix = consecutive_index(np.asarray(idx))
+        assert np.array_equal(a[ix], a[np.asarray(idx)])
+        assert isinstance(ix, slice) == (list(np.asarray(idx)) in ([3, 4, 5], [0], [7, 8, 9]))
 
 
 # --- construction and placement -------------------------------------------------------
