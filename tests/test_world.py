@@ -12,7 +12,7 @@ import pytest
 from scenarios.config_fields import markdown_fields
 from scenarios.demo import main as demo_main
 from scenarios.demo import run_demo
-from scenarios.disturbances import CurrentConfig, TrackingErrorConfig
+from scenarios.disturbances import CurrentConfig, GaussMarkov, TrackingErrorConfig
 from scenarios.sensors import NavigationConfig, VisionConfig, quat_to_mat
 from scenarios.world import (
     VARIANTS,
@@ -355,6 +355,22 @@ def test_sea_current_varies_slowly_around_its_mean() -> None:
     assert np.abs(c[:, 0] - 0.1).max() < 0.15
     assert np.abs(np.diff(c, axis=0)).max() < 0.01
     np.testing.assert_array_equal(world.model.opt.wind, c[-1])
+
+
+def test_gauss_markov_is_the_exact_discretization_on_its_own_stream() -> None:
+    """x[k+1] = a x[k] + sigma sqrt(1 - a^2) n[k] with n[k] the stream's next d normals,
+    evaluated in that order (the update draws into a buffer)."""
+    sigma, tau, dt = np.array([0.03, 0.02, 0.0]), 2.0, 0.01
+    gm = GaussMarkov(sigma, tau, dt, np.random.default_rng(5))
+    ref = np.random.default_rng(5)
+    a = math.exp(-dt / tau)
+    b = sigma * math.sqrt(1.0 - a * a)
+    x = sigma * ref.standard_normal(3)
+    np.testing.assert_array_equal(gm.x, x)
+    for _ in range(200):
+        x = x * a + b * ref.standard_normal(3)
+        np.testing.assert_array_equal(gm.update(), x)
+    assert gm.x[2] == 0.0  # a zero sigma keeps its component at zero
 
 
 # --- determinism and warnings ------------------------------------------------------------
