@@ -81,6 +81,7 @@ class PlausibilityMonitor:
     ) -> None:
         self._data = data
         self._counts = data.warning.number  # a live view of the counters
+        self._qpos, self._qvel = data.qpos, data.qvel  # live views (read every tick)
         self._names = [mujoco.mjtWarning(i).name for i in range(len(self._counts))]
         self._tol = 0.5 * physics_dt
         self._arm = tuple(arm_joints)
@@ -144,7 +145,7 @@ class PlausibilityMonitor:
                 f"MuJoCo reset the simulation: its clock reads {d.time:.3f} s at "
                 f"t = {expected_time:.3f} s"
             )
-        elif not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
+        elif not math.isfinite(float(np.add.reduce(self._qpos) + np.add.reduce(self._qvel))):
             # a NaN or an inf, or values so huge that their sum overflows
             if not np.isfinite(d.qpos).all():
                 bad = "non-finite qpos"

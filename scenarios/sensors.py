@@ -33,6 +33,9 @@ VISION_OUTCOMES: tuple[str, ...] = ("ok", "dropout", "outside", "occluded")
 
 # --- rotations (numpy, no MuJoCo) ------------------------------------------------------
 
+_I3 = np.eye(3)
+_I3.flags.writeable = False  # the identity the functions below add to (never written)
+
 
 def quat_to_mat(q: Array) -> Array:
     """(3, 3) rotation matrix of a unit quaternion (w, x, y, z) (normalized here)."""
@@ -71,8 +74,8 @@ def so3_exp(phi: Array) -> Array:
     th = math.sqrt(float(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]))
     k = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
     if th < 1e-8:
-        return np.eye(3) + k + 0.5 * (k @ k)
-    return np.eye(3) + (math.sin(th) / th) * k + ((1.0 - math.cos(th)) / (th * th)) * (k @ k)
+        return _I3 + k + 0.5 * (k @ k)
+    return _I3 + (math.sin(th) / th) * k + ((1.0 - math.cos(th)) / (th * th)) * (k @ k)
 
 
 def rpy_to_quat(roll: float, pitch: float, yaw: float) -> Array:
@@ -338,7 +341,7 @@ class Vision:
 
     def _reset_odometry(self, p: Array, r: Array) -> None:
         self._acc_p[:] = 0.0
-        self._acc_r[:] = np.eye(3)
+        self._acc_r[:] = _I3
         self._last_p[:] = p
         self._last_r[:] = r
 
