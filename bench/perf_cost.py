@@ -85,39 +85,80 @@ point's repeat count is recorded beside its median."""
 COST_MIN_REPEATS = 5
 
 
-def _cost_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]:
-    """Median solve time [us] (NaN when the last solve failed), the repeats it took and the
-    failed solve's reason ("" when it solved).
+COST_ROUNDS = 10
+"""A method's points are timed in this many interleaved rounds, each point a block of its
+calls per round, so that a slow phase of the host (seconds long here) falls on every size
+alike: timed one point after the other, `simetti`'s 40-level point once read 269 us
+against 395 us at 20 levels (docs/decisions.md, "Cost curves timed in rounds")."""
 
-    A first call over ``COST_BUDGET_S * COST_MIN_REPEATS`` is the point itself (1 repeat):
-    weighted_qp's slack form at 40 levels took over 2 minutes a solve here.
-    """
-    try:
-        return _timed_point(stack, name, repeats)
-    except Exception as exc:  # a method that raises: its point failed, the others go on
-        return float("nan"), 0, _raised(exc)
+Point = tuple[float, int, str]
+"""A cost point: median solve time [us] (NaN when the last solve failed), the calls timed
+and the failed solve's reason ("" when it solved)."""
 
 
-def _timed_point(stack: Stack, name: str, repeats: int) -> tuple[float, int, str]:
-    """:func:`_cost_point` for a method that does not raise."""
+def _cost_point(stack: Stack, name: str, repeats: int) -> Point:
+    """One cost point (:func:`_cost_points` of one stack)."""
+    return _cost_points([stack], name, repeats)[0]
+
+
+def _cost_points(stacks: Sequence[Stack], name: str, repeats: int) -> list[Point]:
+    """The cost points of one method on ``stacks``: each its own instance, its repeats cut to
+    :data:`COST_BUDGET_S` (at least :data:`COST_MIN_REPEATS`), timed in
+    :data:`COST_ROUNDS` interleaved rounds. A first call over ``COST_BUDGET_S *
+    COST_MIN_REPEATS`` is its point (1 repeat: weighted_qp's slack form at 40 levels once
+    took over 2 minutes a solve); a method that raises fails that point with the exception
+    as its reason, and the other points go on."""
+    out: list[Point | None] = [None] * len(stacks)
+    live: list[dict[str, Any]] = []
+    for i, stack in enumerate(stacks):
+        try:
+            started = _start_point(stack, name, repeats)
+        except Exception as exc:  # a method that raises: its point failed, the others go on
+            out[i] = (float("nan"), 0, _raised(exc))
+            continue
+        if isinstance(started, tuple):
+            out[i] = started
+        else:
+            live.append({"i": i, "stack": stack, "k": 0, **started})
+    clock = time.perf_counter_ns
+    for r in range(COST_ROUNDS):
+        for p in live:
+            if out[p["i"]] is not None:
+                continue
+            m, st, times = p["method"], p["stack"], p["times"]
+            stop = p["k"] + -(-(len(times) - p["k"]) // (COST_ROUNDS - r))  # even blocks
+            try:
+                for k in range(p["k"], stop):
+                    t0 = clock()
+                    p["cmd"] = m.solve(st)
+                    times[k] = clock() - t0
+            except Exception as exc:
+                out[p["i"]] = (float("nan"), 0, _raised(exc))
+            p["k"] = stop
+    for p in live:
+        if out[p["i"]] is None:
+            cmd = p["cmd"]
+            t = float(np.median(p["times"]) / 1e3) if cmd.ok else float("nan")
+            out[p["i"]] = (t, len(p["times"]), _reason(cmd))
+    return [o for o in out if o is not None]
+
+
+def _start_point(stack: Stack, name: str, repeats: int) -> Point | dict[str, Any]:
+    """A new instance's first call (caches, warm starts) and a second to size the repeats:
+    the point itself when the first call is over budget, else the instance, the last
+    Command and the empty array of the repeats' times."""
     m = registry.resolve_method(name).make()
     m.setup(stack)
     t0 = time.perf_counter()
-    cmd = m.solve(stack)  # first call: caches, warm starts
+    cmd = m.solve(stack)
     first = time.perf_counter() - t0
     if first > COST_BUDGET_S * COST_MIN_REPEATS:
         return (first * 1e6 if cmd.ok else float("nan")), 1, _reason(cmd)
     t0 = time.perf_counter()
-    m.solve(stack)
+    cmd = m.solve(stack)
     single = time.perf_counter() - t0
     reps = int(min(repeats, max(COST_MIN_REPEATS, COST_BUDGET_S / max(single, 1e-9))))
-    times = np.empty(reps)
-    clock = time.perf_counter_ns
-    for k in range(reps):  # the same instance, consecutive calls (time_methods' one block)
-        t0 = clock()
-        cmd = m.solve(stack)
-        times[k] = clock() - t0
-    return (float(np.median(times) / 1e3) if cmd.ok else float("nan")), reps, _reason(cmd)
+    return {"method": m, "cmd": cmd, "times": np.empty(reps)}
 
 
 def _reason(cmd: Command) -> str:
@@ -131,6 +172,7 @@ def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
 
     Each point takes ``repeats`` timed calls, or fewer to fit :data:`COST_BUDGET_S` (at
     least :data:`COST_MIN_REPEATS`); ``levels_repeats`` / ``columns_repeats`` record them.
+    A method's seven points are timed together, in :data:`COST_ROUNDS` interleaved rounds.
     """
     rng = np.random.default_rng(0)
     by_levels = {L: random_stack(rng, scaled_specs(L, 7), n_arm=7) for L in COST_LEVELS}
@@ -142,10 +184,14 @@ def cost_curves(names: Sequence[str], repeats: int = 200) -> dict[str, Any]:
         "calibration_us": calibration_probe(),
         "methods": {},
     }
+    stacks = [*by_levels.values(), *by_cols.values()]
     for name in names:
         row: dict[str, Any] = {}
-        for key, stacks in (("levels", by_levels), ("columns", by_cols)):
-            points = [_cost_point(st, name, repeats) for st in stacks.values()]
+        every = _cost_points(stacks, name, repeats)
+        for key, points in (
+            ("levels", every[: len(by_levels)]),
+            ("columns", every[len(by_levels) :]),
+        ):
             row[f"{key}_us"] = [t for t, _, _ in points]
             row[f"{key}_repeats"] = [k for _, k, _ in points]
             row[f"{key}_reasons"] = [why for _, _, why in points]

@@ -3,6 +3,7 @@ their exponents come out for every method asked (timings themselves are never as
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -137,3 +138,32 @@ def test_a_method_that_raises_is_a_failed_row_with_its_reason_and_the_others_are
     assert "failed: test_perf_raises: raised RuntimeError: broken plug-in" in format_table(rows)
     t, reps, why = _cost_point(default_stack(), "test_perf_raises", 3)
     assert math.isnan(t) and reps == 0 and why.startswith("raised RuntimeError")
+
+
+def test_a_methods_cost_points_are_timed_in_interleaved_rounds(register):
+    """Each point's calls are spread over COST_ROUNDS rounds (a slow phase of the host falls
+    on every size alike); a point that raises mid-way fails alone, the others finish."""
+    from bench.contract import Command, Method
+    from bench.perf_cost import COST_ROUNDS, _cost_points
+    from bench.testing import paper_like_specs, random_stack
+
+    order: list[int] = []
+
+    @register("test_cost_rounds")
+    class Logs(Method):
+        def solve(self, stack):
+            order.append(stack.n_arm)
+            if stack.n_arm == 9 and order.count(9) > 12:
+                raise RuntimeError("gave up")
+            return Command.from_y(np.zeros(stack.n), stack.n_arm)
+
+    rng = np.random.default_rng(0)
+    stacks = [random_stack(rng, paper_like_specs(), n_arm=n) for n in (7, 8, 9)]
+    points = _cost_points(stacks, "test_cost_rounds", 40)
+    timed = order[6:]  # after each point's two sizing calls
+    assert [n for n, _ in itertools.groupby(timed)][:6] == [7, 8, 9, 7, 8, 9]
+    assert timed.count(7) == timed.count(8) == 40
+    assert max(len(list(g)) for _, g in itertools.groupby(timed)) == 40 // COST_ROUNDS
+    (t7, k7, why7), (_, _, why8), (t9, k9, why9) = points
+    assert t7 > 0 and k7 == 40 and why7 == why8 == ""
+    assert math.isnan(t9) and k9 == 0 and why9 == "raised RuntimeError: gave up"
