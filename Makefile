@@ -59,8 +59,8 @@ test-all: $(STAMP)
 
 # The reference results: the paper's three trials, the continuity rate sweep and the
 # action-change mission (transitions) with every compared method and variant, and the perf
-# reference (solve times, Stack build, world, one run, the cost curves: about 11 min of the
-# perf step here), in one folder (committed). The sweep writes into results.new/ and
+# reference (solve times, Stack build, world, one run, the cost curves: 7 to 8 min of the
+# perf step here, 3 of them the cost curves), in one folder (committed). The sweep writes into results.new/ and
 # replaces results/ only when
 # everything finished, so results/ is never a mix of two generations; RESUME=1 continues an
 # interrupted results.new/. Each run command prints its plan and time estimate first.
