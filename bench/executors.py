@@ -41,6 +41,7 @@ from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ThreadPo
 from typing import Any
 
 from bench.runner import RunSpec
+from bench.waiting import WAKE_S
 
 Outcome = tuple[dict[str, Any], bytes | None]
 """A run's results row and its trace as Parquet bytes (None when the run produced none)."""
@@ -273,7 +274,8 @@ class LocalExecutor:
                 if len(futs) >= self.workers:
                     break
             while futs:
-                done, _ = wait(futs, return_when=FIRST_COMPLETED)
+                # with a timeout: a Ctrl-C handed to another thread is raised (bench.waiting)
+                done, _ = wait(futs, timeout=WAKE_S, return_when=FIRST_COMPLETED)
                 for f in done:
                     spec = futs.pop(f)
                     yield spec, f.result()

@@ -29,13 +29,14 @@ import signal
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from types import ModuleType
 
 from bench import registry
 from bench.cli import one_line
 from bench.options import OneLineParser, option_type
+from bench.waiting import completed
 
 #: The work item that compiles the scenarios' objective kernel.
 OBJECTIVES = "(objective kernel)"
@@ -179,7 +180,7 @@ def warm(names: Sequence[str] | None = None, workers: int = 2, out=print) -> int
     )
     try:
         futures = {pool.submit(_warm, g): g for g in groups}
-        for fut in as_completed(futures):
+        for fut in completed(futures):  # wakes: a Ctrl-C to another thread is raised
             try:
                 group, secs, fails = fut.result()
             except BrokenProcessPool:  # a killed or crashed process: named, the rest go on

@@ -239,15 +239,47 @@ def test_kill_9_of_the_sweep_leaves_no_child_behind(tmp_path):
                 os.kill(k, signal.SIGKILL)
 
 
+def _threads_taking_sigint(pid: int) -> list[int]:
+    """The process's threads other than its main one that do not block SIGINT (a signal
+    sent to a thread that blocks it goes to another thread, maybe the main one)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            status = (task / "status").read_text()
+            blocked = int(status.split("SigBlk:")[1].split()[0], 16)
+            if int(task.name) != pid and not blocked & (1 << (signal.SIGINT - 1)):
+                out.append(int(task.name))
+    return sorted(out)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
-def test_ctrl_c_keeps_the_finished_runs_and_says_how_to_resume(tmp_path):
+@pytest.mark.parametrize("to", ["process", "other threads"])
+def test_ctrl_c_keeps_the_finished_runs_and_says_how_to_resume(tmp_path, to):
+    """A Ctrl-C is process-directed: the kernel may hand it to any thread that does not
+    block it. Sent to the executor's other threads, it must still end the sweep (the main
+    thread once waited for the runs in flight without a timeout, which only a signal to the
+    main thread itself interrupts: the sweep sat there until the hanging run's 600 s)."""
     proc = _sweep_with_hanging_runs(tmp_path, [f"{FAULTY}:Zero", f"{FAULTY}:Hang"])
     runs = tmp_path / "out" / "runs"
     assert _wait_for(lambda: runs.is_dir() and any(runs.glob("*Zero*.json")), 180)
     kids = _children(proc.pid)
-    os.kill(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    if to == "process":
+        os.kill(proc.pid, signal.SIGINT)
+    else:  # kill() of a thread id: the signal goes to that thread when it can take it
+        time.sleep(2.0)  # the Zero run recorded: the main thread now waits for the Hang run
+        others = _threads_taking_sigint(proc.pid)
+        assert others, "the sweep runs its runs from worker threads"
+        for tid in others:
+            os.kill(tid, signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:  # a sweep that did not stop must not outlive the test
+        if proc.poll() is None:
+            for pid in (*_children(proc.pid), proc.pid):
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+            proc.communicate()
     assert proc.returncode == 130, err
     assert "interrupted: rerun the same command to resume" in err and "Traceback" not in err
     assert [p.name for p in runs.glob("*.json")] == [next(runs.glob("*Zero*.json")).name]
