@@ -285,7 +285,8 @@ class LocalExecutor:
         finally:
             if futs:  # stopped early: end the runs in flight, do not wait for them
                 pool.shutdown(wait=False, cancel_futures=True)
-                for _ in range(20):
+                end = time.monotonic() + 10.0  # a run still forking its child is killed too
+                while time.monotonic() < end:
                     kill_children()
                     if all(f.done() for f in futs):
                         break
