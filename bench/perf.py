@@ -315,14 +315,14 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
                     "may fail for that reason; ratios measured in this run still compare"
                 )
         previous = {r["name"]: r["median_us"] for r in figures.get("methods") or []}
+        names = {r["name"] for r in rows}
+        if ref not in names:
+            lines.append(f"(no ratios: the reference method {ref} is not in this run)")
         if previous:
+            both = [f"{n} {previous[n]:.1f}" for n in sorted(previous) if n in names]
             lines.append(
                 "previous committed medians [us]: "
-                + ", ".join(
-                    f"{n} {previous[n]:.1f}"
-                    for n in sorted(previous)
-                    if n in {r["name"] for r in rows}
-                )
+                + (", ".join(both) or "none of these methods is in the committed perf.json")
             )
     return "\n".join(lines)
 

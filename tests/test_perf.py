@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,3 +168,22 @@ def test_a_methods_cost_points_are_timed_in_interleaved_rounds(register):
     (t7, k7, why7), (_, _, why8), (t9, k9, why9) = points
     assert t7 > 0 and k7 == 40 and why7 == why8 == ""
     assert math.isnan(t9) and k9 == 0 and why9 == "raised RuntimeError: gave up"
+
+
+def test_the_table_says_when_it_has_no_reference_and_no_previous_figures():
+    from bench.perf import format_table
+
+    row = {
+        "name": 'weighted_qp[solver="proxsuite"]',
+        "median_us": 1000.0,
+        "p99_us": 2000.0,
+        "ratio_to_reference": float("nan"),
+        "ok": True,
+        "calibration_us": 30.0,
+    }
+    text = format_table([row])
+    assert "(no ratios: the reference method simetti is not in this run)" in text
+    if (Path(__file__).resolve().parents[1] / "results" / "perf.json").exists():
+        assert text.endswith("none of these methods is in the committed perf.json")
+        both = format_table([row, {**row, "name": "simetti", "ratio_to_reference": 1.0}])
+        assert "no ratios" not in both and "previous committed medians [us]: simetti " in both
