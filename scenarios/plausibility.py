@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -90,6 +91,15 @@ class PlausibilityMonitor:
         self._v_bound = [MAX_V_LINEAR if x else MAX_V_ANGULAR for x in lin]
         self._v_unit = ["m/s" if x else "rad/s" for x in lin]
         self.reason = ""
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A copy or pickle leaves the live views of ``data`` out (``__setstate__``)."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("_counts", "_qpos", "_qvel")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        d = self._data
+        self._counts, self._qpos, self._qvel = d.warning.number, d.qpos, d.qvel
 
     def reset(self) -> None:
         """Forget any failure (after ``mj_resetData``, which clears the counters)."""

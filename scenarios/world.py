@@ -181,8 +181,6 @@ class World(WorldSensing, WorldQueries):
 
         self.data = mujoco.MjData(m)
         self._bind_views()
-        self._wind = m.opt.wind
-        self._ctrl = self.data.ctrl
         self._vehicle_ctrl = consecutive_index(self._vehicle_act)
         self._geomid = np.zeros(1, dtype=np.int32)
         self._arm_ctrl = slice(int(self._arm_act[0]), int(self._arm_act[0]) + 7)

@@ -11,7 +11,7 @@ servos are in :mod:`scenarios.world`, which sets every attribute declared below.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -70,6 +70,23 @@ class WorldSensing:
         self._arm_q_ix = consecutive_index(self._arm_qpos)
         self._arm_qdot_ix = consecutive_index(self._arm_dof)
         self._geom_body = self.model.geom_bodyid
+        self._wind, self._ctrl = self.model.opt.wind, d.ctrl
+
+    _VIEWS: tuple[str, ...] = (
+        "_qpos", "_qvel", "_v_lin", "_v_ang", "_quat_view", "_p_vehicle", "_r_vehicle",
+        "_p_object", "_r_object", "_p_camera", "_r_camera", "_p_ee", "_r_ee", "_geom_body",
+        "_wind", "_ctrl",
+    )  # fmt: skip
+    """The attributes :meth:`_bind_views` makes (views of ``data``)."""
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A copy or pickle leaves the views out: they would be copies, not views of the
+        new MjData (``__setstate__`` makes them again)."""
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def _quat(self) -> Array:
         """(4,) the vehicle's attitude quaternion from qpos, normalized (a new array)."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 from dataclasses import replace
 from pathlib import Path
 
@@ -226,6 +228,28 @@ def test_truth_reads_the_current_mujoco_state_after_reset_set_state_and_steps(
         check()
         world.set_state(0.3 * rng.standard_normal(7), [1.0, 0.5, 4.0], [1.0, 0.1, 0.0, 0.2])
         check()
+
+
+def test_a_copied_or_unpickled_world_steps_on_its_own_state() -> None:
+    """Copies (``copy.deepcopy``, pickle) rebind the MjData views to their own MjData: the
+    copy and the original step alike, and stepping one leaves the other as it was."""
+    world = World(WorldConfig(), seed=4)
+    for _ in range(20):
+        world.step(np.full(7, 0.05), np.full(world.n_vehicle, 0.02))
+    copies = [copy.deepcopy(world), pickle.loads(pickle.dumps(world))]
+    before = world.truth().q.copy()
+    for c in copies:
+        for _ in range(15):
+            c.step(np.full(7, 0.1), np.full(c.n_vehicle, 0.03))
+    assert np.array_equal(world.truth().q, before)  # the copies' steps left it alone
+    for _ in range(15):
+        world.step(np.full(7, 0.1), np.full(world.n_vehicle, 0.03))
+    for c in copies:
+        t, tc = world.truth(), c.truth()
+        assert np.array_equal(t.q, tc.q) and np.array_equal(t.v, tc.v)
+        assert np.array_equal(t.ee_position, tc.ee_position) and t.time == tc.time
+        assert np.shares_memory(c._qpos, c.data.qpos) and c._monitor._data is c.data
+        assert np.shares_memory(c._wind, c.model.opt.wind)
 
 
 def test_consecutive_indices_become_slices_and_others_stay_index_arrays() -> None:
