@@ -196,13 +196,22 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+DEFAULT_SIGINT = (
+    "import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "runpy.run_module('bench', run_name='__main__', alter_sys=True)"
+)
+"""``python -m bench`` with Python's own Ctrl-C handler, as in a terminal: a process started
+in the background by a non-interactive shell (``make test-slow &``, ``nohup``) ignores SIGINT,
+and its children inherit that, so the Ctrl-C test failed there without this."""
+
+
 def _sweep_with_hanging_runs(
     tmp_path: Path, methods: list[str], *extra: str
 ) -> subprocess.Popen[str]:
     argv = [*SWEEP, "--methods", *methods, "--duration", "0.2", "--out", str(tmp_path / "out")]
     argv += list(extra)
     return subprocess.Popen(
-        [sys.executable, "-m", "bench", *argv, "--time-limit", "600"],
+        [sys.executable, "-c", DEFAULT_SIGINT, *argv, "--time-limit", "600"],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
