@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from bench import registry
-from bench.contract import Command, Stack
+from bench.contract import Command, Method, Stack
 from bench.testing import LevelSpec, random_stack
 
 
@@ -108,45 +109,48 @@ def _cost_points(stacks: Sequence[Stack], name: str, repeats: int) -> list[Point
     COST_MIN_REPEATS`` is its point (1 repeat: weighted_qp's slack form at 40 levels once
     took over 2 minutes a solve); a method that raises fails that point with the exception
     as its reason, and the other points go on."""
-    out: list[Point | None] = [None] * len(stacks)
-    live: list[dict[str, Any]] = []
-    for i, stack in enumerate(stacks):
+    out: list[Point | _Timing] = []
+    for stack in stacks:
         try:
-            started = _start_point(stack, name, repeats)
+            out.append(_start_point(stack, name, repeats))
         except Exception as exc:  # a method that raises: its point failed, the others go on
-            out[i] = (float("nan"), 0, _raised(exc))
-            continue
-        if isinstance(started, tuple):
-            out[i] = started
-        else:
-            live.append({"i": i, "stack": stack, "k": 0, **started})
+            out.append((float("nan"), 0, _raised(exc)))
     clock = time.perf_counter_ns
     for r in range(COST_ROUNDS):
-        for p in live:
-            if out[p["i"]] is not None:
+        for j, p in enumerate(out):
+            if isinstance(p, tuple):  # settled: over budget, or failed
                 continue
-            m, st, times = p["method"], p["stack"], p["times"]
-            stop = p["k"] + -(-(len(times) - p["k"]) // (COST_ROUNDS - r))  # even blocks
             try:
-                for k in range(p["k"], stop):
+                for k in p.blocks[r]:
                     t0 = clock()
-                    p["cmd"] = m.solve(st)
-                    times[k] = clock() - t0
+                    p.cmd = p.method.solve(p.stack)
+                    p.times[k] = clock() - t0
             except Exception as exc:
-                out[p["i"]] = (float("nan"), 0, _raised(exc))
-            p["k"] = stop
-    for p in live:
-        if out[p["i"]] is None:
-            cmd = p["cmd"]
-            t = float(np.median(p["times"]) / 1e3) if cmd.ok else float("nan")
-            out[p["i"]] = (t, len(p["times"]), _reason(cmd))
-    return [o for o in out if o is not None]
+                out[j] = (float("nan"), 0, _raised(exc))
+    return [p if isinstance(p, tuple) else p.point() for p in out]
 
 
-def _start_point(stack: Stack, name: str, repeats: int) -> Point | dict[str, Any]:
+@dataclass
+class _Timing:
+    """A cost point being timed: its instance and stack, the last Command, the calls' times
+    [ns] and the indices of the calls of each round (even blocks, the larger first)."""
+
+    method: Method
+    stack: Stack
+    cmd: Command
+    times: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.blocks = np.array_split(np.arange(len(self.times)), COST_ROUNDS)
+
+    def point(self) -> Point:
+        t = float(np.median(self.times) / 1e3) if self.cmd.ok else float("nan")
+        return t, len(self.times), _reason(self.cmd)
+
+
+def _start_point(stack: Stack, name: str, repeats: int) -> Point | _Timing:
     """A new instance's first call (caches, warm starts) and a second to size the repeats:
-    the point itself when the first call is over budget, else the instance, the last
-    Command and the empty array of the repeats' times."""
+    the point itself when the first call is over budget, else the point to time."""
     m = registry.resolve_method(name).make()
     m.setup(stack)
     t0 = time.perf_counter()
@@ -158,7 +162,7 @@ def _start_point(stack: Stack, name: str, repeats: int) -> Point | dict[str, Any
     cmd = m.solve(stack)
     single = time.perf_counter() - t0
     reps = int(min(repeats, max(COST_MIN_REPEATS, COST_BUDGET_S / max(single, 1e-9))))
-    return {"method": m, "cmd": cmd, "times": np.empty(reps)}
+    return _Timing(m, stack, cmd, np.empty(reps))
 
 
 def _reason(cmd: Command) -> str:

@@ -92,11 +92,8 @@ class PlausibilityMonitor:
         self._v_unit = ["m/s" if x else "rad/s" for x in lin]
         self.reason = ""
 
-    def __getstate__(self) -> dict[str, Any]:
-        """A copy or pickle leaves the live views of ``data`` out (``__setstate__``)."""
-        return {k: v for k, v in self.__dict__.items() if k not in ("_counts", "_qpos", "_qvel")}
-
     def __setstate__(self, state: dict[str, Any]) -> None:
+        """A copy or unpickled monitor: its live views of ``data`` were copied, make them again."""
         self.__dict__.update(state)
         d = self._data
         self._counts, self._qpos, self._qvel = d.warning.number, d.qpos, d.qvel

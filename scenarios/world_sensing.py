@@ -72,19 +72,9 @@ class WorldSensing:
         self._geom_body = self.model.geom_bodyid
         self._wind, self._ctrl = self.model.opt.wind, d.ctrl
 
-    _VIEWS: tuple[str, ...] = (
-        "_qpos", "_qvel", "_v_lin", "_v_ang", "_quat_view", "_p_vehicle", "_r_vehicle",
-        "_p_object", "_r_object", "_p_camera", "_r_camera", "_p_ee", "_r_ee", "_geom_body",
-        "_wind", "_ctrl",
-    )  # fmt: skip
-    """The attributes :meth:`_bind_views` makes (views of ``data``)."""
-
-    def __getstate__(self) -> dict[str, Any]:
-        """A copy or pickle leaves the views out: they would be copies, not views of the
-        new MjData (``__setstate__`` makes them again)."""
-        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
-
     def __setstate__(self, state: dict[str, Any]) -> None:
+        """A copy or unpickled World: its views were copied with it, not made of its own
+        MjData; make them again."""
         self.__dict__.update(state)
         self._bind_views()
 
