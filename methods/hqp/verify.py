@@ -29,6 +29,11 @@ relative to the level scale ``max(1, ||rhs_k||, r_k)`` (every finite right-hand 
 level: its residual at y = 0 is at most ``||rhs_k||``), the scale of the benchmark's
 comparisons. docs/decisions.md ("exactness") gives the measurements.
 
+The certificate runs compiled (:mod:`methods.hqp.certify_kernels`, one call: about 0.3 ms
+on the paper Stack where this module's numpy steps take 4 ms); :func:`certify_lexicographic_numpy`
+is the reference, kept beside it (tests/test_certify_kernels.py: the same verdicts, levels,
+reasons and exact points on the hard problems).
+
 Why not the first-order check of y alone (the former ``verify_lexicographic``): it accepted
 eight wrong oracle answers out of 862 hard problems (tests/test_hard_problems.py). Its
 threshold ``1e-7 ||[A; C]||_F r`` counts every row of the level (inactive ones of norm 1e3
@@ -47,7 +52,30 @@ from typing import NamedTuple
 import numpy as np
 
 from bench.contract import Array
+from methods.hqp import certify_kernels as ck
+from methods.hqp.certify_kernels import (
+    FEAS_TOL,
+    GUESS_TOL,
+    LEVEL_RANK_RTOL,
+    LSTSQ_RCOND,
+    MAX_CHANGES,
+    MAX_GROWTH,
+    MAX_PRIMAL,
+    MIN_NORM_TOL,
+    NOISE,
+    NULL_RTOL,
+    PIN_RCOND,
+    RESIDUAL_TOL,
+    RESOLUTION,
+    ROUNDING,
+    STATIONARITY,
+    STEP_TOL,
+)
 from methods.qp_formulation import LevelTask
+
+__all__ = ["MIN_NORM_TOL", "RESIDUAL_TOL", "Certificate", "certify_lexicographic"]
+__all__ += ["certify_lexicographic_numpy", "level_scale", "lex_better", "unit_rows"]
+__all__ += ["verify_lexicographic"]
 
 
 def lex_better(r1: list[float], r2: list[float], tol: float) -> bool:
@@ -58,52 +86,6 @@ def lex_better(r1: list[float], r2: list[float], tol: float) -> bool:
         if a > b + tol:
             return False
     return False
-
-
-RESIDUAL_TOL = 1e-7
-"""A candidate is verified when every level residual is within this fraction of the level
-scale of the exact point's (10 times under the benchmark's 1e-6 comparison tolerance)."""
-GUESS_TOL = 1e-7
-"""A row farther than this past its bound at the candidate (unit rows, times 1 + ||y||)
-starts as violated; an earlier satisfied row within it of its bound starts pinned."""
-FEAS_TOL = 1e-9
-"""Feasibility and membership tolerance of the exact point (unit rows, times 1 + ||x||)."""
-STATIONARITY = 1e-13
-"""Relative stationarity tolerance of the exact point (to ``||K||_F ||res||``)."""
-ROUNDING = 1e-14
-"""Rounding floor of the stationarity test (to ``||K||_F (||K||_F s + ||d||)``): a backward
-stable solve leaves about machine epsilon times that, times a small constant."""
-LSTSQ_RCOND = 1e-13
-"""Relative singular-value cut of the level's least-squares solve (to its spectral norm):
-rounding only, so that a genuine direction of rows of norm 1e-3 beside rows of norm 1e3
-(singular values 1e-6 of the largest) is kept."""
-NOISE = 1e-14
-"""About a hundred machine epsilons: the factor of :func:`_noise`."""
-LEVEL_RANK_RTOL = 1e-10
-"""Rank cut of a level's rows on the free directions, on rows of unit norm in y."""
-PIN_RCOND = 1e-9
-"""Singular-value cut of the pinned rows (rows of unit norm: an absolute cut)."""
-NULL_RTOL = 1e-9
-"""Rank cut of the eliminated rows, on rows of unit norm."""
-RESOLUTION = 1e-9
-"""A row violated by less than this times the level scale (absolute) is at its bound: its
-violation's share of the level's cost (below 1e-18 of its square) is below what the
-least-squares solve resolves when huge conflicting rows leak rounding into tiny ones."""
-MAX_CHANGES = 10
-"""Active-set changes allowed per level in the crossover from the candidate's pattern."""
-STEP_TOL = 1e-12
-"""A primal step shorter than this times ``1 + ||x||`` is rounding: the piece's optimum."""
-MAX_PRIMAL = 200
-"""Iterations of the primal active-set method (the crossover's fallback) per level."""
-MIN_NORM_TOL = 1e-4
-"""A minimum-norm claim holds when ``||y||^2`` exceeds the exact minimum ``||x||^2`` by at
-most this times ``(1 + ||x||)^2`` (which bounds ``||y - x||`` by 1e-2 (1 + ||x||) for y in
-the optimal set; the cascades' minimum-norm step relaxes the frozen bounds by ten times
-their tolerance, and moved y by up to 1.5e-5 on paper_sim). One-sided: a point of smaller
-norm (outside the exact set by rounding, where a free direction is nearly parallel to an
-active row) is not refused."""
-MAX_GROWTH = 1e8
-"""An exact point farther than this times ``1 + ||y||`` from 0 is refused (ill-posed)."""
 
 
 class Certificate(NamedTuple):
@@ -269,7 +251,10 @@ def _stationarity(
     if not P.any():
         return _norm(g), lim, None
     HP = (fz.Hu @ fz.N)[P]
-    _, rho = nnls(HP.T, g)  # g = HP' nu with nu >= 0: the pinned rows push the right way
+    try:  # g = HP' nu with nu >= 0: the pinned rows push the right way
+        _, rho = nnls(HP.T, g)
+    except RuntimeError:  # its iteration limit: no certificate of stationarity
+        rho = math.inf
     return float(rho), lim, (_lstsq(HP.T, g, 1e3) if rho > lim else None)
 
 
@@ -420,7 +405,9 @@ def certify_lexicographic(
     minimum_norm: bool = False,
     norm_tol: float = MIN_NORM_TOL,
 ) -> Certificate:
-    """Verify the candidate y against an exact optimum crossed over from it (module docstring).
+    """Verify the candidate y against an exact optimum crossed over from it (module docstring),
+    in one compiled call (:func:`methods.hqp.certify_kernels.certify_nb`; the numpy reference
+    :func:`certify_lexicographic_numpy` does the same steps).
 
     Args:
         tasks: the levels, highest priority first.
@@ -434,11 +421,84 @@ def certify_lexicographic(
 
     Returns:
         The :class:`Certificate`; ``exact`` is a certified lexicographic optimum whenever
-        the crossover succeeded, even when y disagrees with it.
+        the crossover succeeded, even when y disagrees with it. A candidate or a level with
+        a non-finite entry (bounds may be infinite) is not verified, and nothing is solved.
     """
+    y = np.ascontiguousarray(y, dtype=float)
+    n = y.size
+    levels = [*tasks, _minimum_norm_task(n)] if minimum_norm else list(tasks)
+    A = np.concatenate([t.A for t in levels]) if levels else np.zeros((0, n))
+    C = np.concatenate([t.C for t in levels]) if levels else np.zeros((0, n))
+    b = np.concatenate([t.b for t in levels]) if levels else np.zeros(0)
+    lo = np.concatenate([t.l for t in levels]) if levels else np.zeros(0)
+    up = np.concatenate([t.u for t in levels]) if levels else np.zeros(0)
+    bad = _not_finite(tasks, y, (A, b, C), (lo, up))
+    if bad:
+        return Certificate(False, 0, bad, None, None, [], [], 0)
+    eq_off = np.cumsum([0, *(t.m_eq for t in levels)], dtype=np.int64)
+    in_off = np.cumsum([0, *(t.m_in for t in levels)], dtype=np.int64)
+    x, k, codes, vals, changes, res_y, res_x, rhsn = ck.certify_nb(
+        A, b, C, lo, up, eq_off, in_off, len(tasks), y
+    )
+    ry = res_y.tolist()
+    if k >= 0:
+        scales = [max(1.0, rn, r) for rn, r in zip(rhsn.tolist(), ry, strict=False)]
+        where = f"level {k} ({levels[k].name!r})" if k < len(tasks) else "minimum-norm step"
+        why = f"{where}: crossover failed: {_reason(int(codes[0]), vals[0], vals[1], False)}"
+        why += f"; primal: {_reason(int(codes[1]), vals[2], vals[3], True)}"
+        return Certificate(False, k, why, None, None, ry, scales, int(changes))
+    rx = res_x.tolist()
+    scales = [max(1.0, rn, r) for rn, r in zip(rhsn.tolist(), rx, strict=False)]
+    nt = norm_tol if minimum_norm else None
+    return _compare(tasks, y, x, ry, rx, scales, tol, nt, int(changes))
+
+
+def _not_finite(
+    tasks: list[LevelTask], y: Array, rows: tuple[Array, ...], bounds: tuple[Array, Array]
+) -> str:
+    """Why the certificate cannot be made ("" when every number is usable)."""
+    if not np.isfinite(y).all():
+        return "the candidate has a non-finite entry"
+    if (
+        not all(np.isfinite(M).all() for M in rows)
+        or np.isnan(bounds[0]).any()
+        or np.isnan(bounds[1]).any()
+    ):
+        for k, t in enumerate(tasks):
+            if not (np.isfinite(t.A).all() and np.isfinite(t.b).all() and np.isfinite(t.C).all()):
+                return f"level {k} ({t.name!r}) has a non-finite row or reference rate"
+        return "a level has a NaN bound"
+    return ""
+
+
+def _reason(code: int, v1: float, v2: float, primal: bool) -> str:
+    """The reference's reason for a level's failed solve (:mod:`methods.hqp.certify_kernels`)."""
+    if code == ck.ILL_POSED:
+        return f"exact point of norm {v1:.3g} (ill-posed)"
+    if code == ck.STATIONARY:
+        return f"stationarity {v1:.3g} > {v2:.3g}" + (" (primal)" if primal else "")
+    if code == ck.GREW:
+        return "primal iterate grew without bound (ill-posed)"
+    if primal:
+        return f"no KKT point after {MAX_PRIMAL} primal iterations"
+    return f"no KKT point after {MAX_CHANGES} active-set changes"
+
+
+def certify_lexicographic_numpy(
+    tasks: list[LevelTask],
+    y: Array,
+    tol: float = RESIDUAL_TOL,
+    minimum_norm: bool = False,
+    norm_tol: float = MIN_NORM_TOL,
+) -> Certificate:
+    """:func:`certify_lexicographic` in numpy (the reference of the compiled kernel)."""
     y = np.asarray(y, dtype=float)
     n = y.size
     res_y = [t.residual(y) for t in tasks]
+    if not np.isfinite(y).all():
+        return Certificate(
+            False, 0, "the candidate has a non-finite entry", None, None, res_y, [], 0
+        )
     x = np.zeros(n)
     N = np.eye(n)
     H = np.zeros((0, n))
@@ -476,7 +536,10 @@ def certify_lexicographic(
         N = _null_space(np.vstack([t.A, G[V]]), N)
         H = np.vstack([H, G[~V]])
         hb = np.concatenate([hb, h[~V]])
-    return _compare(tasks, y, x, res_y, tol, norm_tol if minimum_norm else None, changes)
+    res_x = [t.residual(x) for t in tasks]
+    scales = [level_scale(t, r) for t, r in zip(tasks, res_x, strict=True)]
+    nt = norm_tol if minimum_norm else None
+    return _compare(tasks, y, x, res_y, res_x, scales, tol, nt, changes)
 
 
 def _compare(
@@ -484,16 +547,17 @@ def _compare(
     y: Array,
     x: Array,
     res_y: list[float],
+    res_x: list[float],
+    scales: list[float],
     tol: float,
     norm_tol: float | None,
     changes: int,
 ) -> Certificate:
-    """The certificate of candidate y against the exact point x: every level residual within
-    ``tol`` of the level scale, and (``norm_tol`` not None) the minimum-norm claim."""
-    res_x = [t.residual(x) for t in tasks]
-    scales = [level_scale(t, r) for t, r in zip(tasks, res_x, strict=True)]
+    """The certificate of candidate y against the exact point x: every level residual
+    (``res_y``, ``res_x``) within ``tol`` of the level scale, and (``norm_tol`` not None) the
+    minimum-norm claim."""
     for k, (a, b, sc) in enumerate(zip(res_y, res_x, scales, strict=True)):
-        if abs(a - b) > tol * sc:
+        if not abs(a - b) <= tol * sc:
             why = (
                 f"level {k} ({tasks[k].name!r}): residual {a:.10g} where the exact "
                 f"optimum has {b:.10g} (tolerance {tol:g} x scale {sc:.3g})"
