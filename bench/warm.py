@@ -2,7 +2,8 @@
 
 On a fresh clone numba's cache is empty, and the first solve of a kernel-backed method
 compiles its kernel (on the 2-core reference host, in one process: set_based about 36 s,
-icat 18 s, simetti 19 s, idv 13 s, hqp_daqp 7 s, simetti_dp 5 s, the objective kernel 13 s).
+icat 18 s, simetti 19 s, idv 13 s, hqp_daqp 7 s and the exact methods' certificate 76 s,
+simetti_dp 5 s, the objective kernel 13 s).
 Every process that starts before a kernel is in the cache compiles it again: two test workers
 or two sweep workers each pay for every kernel they use. This command compiles each kernel once, in
 ``--workers`` processes, after which every process loads them from the cache (about 0.3 s each).
