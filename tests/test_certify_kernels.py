@@ -144,3 +144,38 @@ def test_nnls_residual_of_an_exact_fit_is_rounding() -> None:
     assert converged
     assert r <= 1e-12 * np.linalg.norm(b)
     np.testing.assert_allclose(x, x_true, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["short candidate", "long candidate", "short b", "short l", "wide C", "matrix candidate"],
+)
+def test_arrays_that_do_not_fit_are_refused_by_name(damage) -> None:
+    # the kernel reads its arrays without bounds checks: a shape that does not fit must
+    # stop before it, with the level named (the reference raises from numpy's matmul)
+    stack = paper_stack()
+    tasks = build_tasks(stack)
+    y = _daqp_answer(stack)
+    k_eq = next(i for i, t in enumerate(tasks) if t.m_eq)
+    k_in = next(i for i, t in enumerate(tasks) if t.m_in)
+    k = k_eq if damage == "short b" else k_in
+    t = tasks[k]
+    if damage == "short candidate":
+        y = y[:-1]
+    elif damage == "long candidate":
+        y = np.concatenate([y, [0.0]])
+    elif damage == "matrix candidate":
+        y = np.tile(y, (2, 1))
+    elif damage == "short b":
+        tasks[k] = LevelTask(t.name, t.A, t.b[:-1], t.C, t.l, t.u, t.in_names)
+    elif damage == "short l":
+        tasks[k] = LevelTask(t.name, t.A, t.b, t.C, t.l[:-1], t.u, t.in_names)
+    else:
+        tasks = [
+            LevelTask(u.name, u.A, u.b, np.hstack([u.C, u.C[:, :1]]), u.l, u.u, u.in_names)
+            if i == k
+            else u
+            for i, u in enumerate(tasks)
+        ]
+    with pytest.raises(ValueError, match=r"vector|level \d+ \("):
+        V.certify_lexicographic(tasks, y)

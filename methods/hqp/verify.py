@@ -427,6 +427,7 @@ def certify_lexicographic(
     y = np.ascontiguousarray(y, dtype=float)
     n = y.size
     levels = [*tasks, _minimum_norm_task(n)] if minimum_norm else list(tasks)
+    _check_shapes(levels, y)  # the kernel reads without bounds checks
     A = np.concatenate([t.A for t in levels]) if levels else np.zeros((0, n))
     C = np.concatenate([t.C for t in levels]) if levels else np.zeros((0, n))
     b = np.concatenate([t.b for t in levels]) if levels else np.zeros(0)
@@ -451,6 +452,28 @@ def certify_lexicographic(
     scales = [max(1.0, rn, r) for rn, r in zip(rhsn.tolist(), rx, strict=False)]
     nt = norm_tol if minimum_norm else None
     return _compare(tasks, y, x, ry, rx, scales, tol, nt, int(changes))
+
+
+def _check_shapes(levels: list[LevelTask], y: Array) -> None:
+    """Raise ValueError naming the first level whose arrays do not fit the candidate y."""
+    n = y.size
+    if y.ndim != 1:
+        raise ValueError(f"the candidate must be a vector, got shape {y.shape}")
+    for k, t in enumerate(levels):
+        A, b, C, lo, up = t.A, t.b, t.C, t.l, t.u
+        if (
+            A.ndim != 2
+            or C.ndim != 2
+            or A.shape[1] != n
+            or C.shape[1] != n
+            or b.shape != (A.shape[0],)
+            or lo.shape != (C.shape[0],)
+            or up.shape != (C.shape[0],)
+        ):
+            raise ValueError(
+                f"level {k} ({t.name!r}): A {A.shape}, b {b.shape}, C {C.shape}, l {lo.shape}, "
+                f"u {up.shape} do not fit a candidate of {n} entries"
+            )
 
 
 def _not_finite(
