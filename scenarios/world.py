@@ -121,6 +121,15 @@ def load_model(config: WorldConfig) -> mujoco.MjModel:
         raise WorldConfigError(f"model file {str(path)!r} could not be compiled: {exc}") from exc
 
 
+def _real(cmd: ArrayLike, name: str) -> np.ndarray:
+    """``cmd`` as a float array; a complex one is refused (numpy would drop its imaginary
+    part with a warning only)."""
+    a = np.asarray(cmd)
+    if np.iscomplexobj(a):
+        raise ValueError(f"{name} must be real [rad/s, m/s], got complex entries {cmd!r}")
+    return np.asarray(a, dtype=float)
+
+
 class World(WorldSensing, WorldQueries):
     """One simulated UVMS world: MuJoCo model and data, disturbances, sensors.
 
@@ -382,11 +391,11 @@ class World(WorldSensing, WorldQueries):
                 components (``vehicle_dofs``); applied now and held until the next one.
                 None keeps the held command.
         """
-        qd = np.asarray(qdot_cmd, dtype=float)
+        qd = _real(qdot_cmd, "qdot_cmd")
         if qd.shape != (7,) or not all(map(math.isfinite, qd.tolist())):
             raise ValueError(f"qdot_cmd must be 7 finite joint rates [rad/s], got {qdot_cmd!r}")
         if v_cmd is not None:
-            vc = np.asarray(v_cmd, dtype=float)
+            vc = _real(v_cmd, "v_cmd")
             if vc.shape != (self.n_vehicle,) or not all(map(math.isfinite, vc.tolist())):
                 raise ValueError(
                     f"v_cmd must be {self.n_vehicle} finite body-twist components "

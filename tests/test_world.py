@@ -198,6 +198,15 @@ def test_step_rejects_infinite_commands() -> None:
     world.step(np.full(7, 1e-300), np.zeros(world.n_vehicle))  # tiny but finite: accepted
 
 
+def test_step_rejects_complex_commands() -> None:
+    # numpy's float conversion drops the imaginary part with only a warning
+    world = World(WorldConfig.ideal())
+    with pytest.raises(ValueError, match="qdot_cmd must be real"):
+        world.step(np.r_[np.zeros(6), 1j])
+    with pytest.raises(ValueError, match="v_cmd must be real"):
+        world.step(np.zeros(7), np.zeros(world.n_vehicle, dtype=complex))
+
+
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_truth_reads_the_current_mujoco_state_after_reset_set_state_and_steps(
     variant: str,
