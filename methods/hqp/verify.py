@@ -53,6 +53,7 @@ import numpy as np
 
 from bench.contract import Array
 from methods.hqp import certify_kernels as ck
+from methods.hqp.certify_input import check_shapes, kernel_reason, not_finite
 from methods.hqp.certify_kernels import (
     FEAS_TOL,
     GUESS_TOL,
@@ -427,13 +428,13 @@ def certify_lexicographic(
     y = np.ascontiguousarray(y, dtype=float)
     n = y.size
     levels = [*tasks, _minimum_norm_task(n)] if minimum_norm else list(tasks)
-    _check_shapes(levels, y)  # the kernel reads without bounds checks
+    check_shapes(levels, y)  # the kernel reads without bounds checks
     A = np.concatenate([t.A for t in levels]) if levels else np.zeros((0, n))
     C = np.concatenate([t.C for t in levels]) if levels else np.zeros((0, n))
     b = np.concatenate([t.b for t in levels]) if levels else np.zeros(0)
     lo = np.concatenate([t.l for t in levels]) if levels else np.zeros(0)
     up = np.concatenate([t.u for t in levels]) if levels else np.zeros(0)
-    bad = _not_finite(tasks, y, (A, b, C), (lo, up))
+    bad = not_finite(tasks, y, (A, b, C), (lo, up))
     if bad:
         return Certificate(False, 0, bad, None, None, [], [], 0)
     eq_off = np.cumsum([0, *(t.m_eq for t in levels)], dtype=np.int64)
@@ -445,66 +446,13 @@ def certify_lexicographic(
     if k >= 0:
         scales = [max(1.0, rn, r) for rn, r in zip(rhsn.tolist(), ry, strict=False)]
         where = f"level {k} ({levels[k].name!r})" if k < len(tasks) else "minimum-norm step"
-        why = f"{where}: crossover failed: {_reason(int(codes[0]), vals[0], vals[1], False)}"
-        why += f"; primal: {_reason(int(codes[1]), vals[2], vals[3], True)}"
+        why = f"{where}: crossover failed: {kernel_reason(int(codes[0]), vals[0], vals[1], False)}"
+        why += f"; primal: {kernel_reason(int(codes[1]), vals[2], vals[3], True)}"
         return Certificate(False, k, why, None, None, ry, scales, int(changes))
     rx = res_x.tolist()
     scales = [max(1.0, rn, r) for rn, r in zip(rhsn.tolist(), rx, strict=False)]
     nt = norm_tol if minimum_norm else None
     return _compare(tasks, y, x, ry, rx, scales, tol, nt, int(changes))
-
-
-def _check_shapes(levels: list[LevelTask], y: Array) -> None:
-    """Raise ValueError naming the first level whose arrays do not fit the candidate y."""
-    n = y.size
-    if y.ndim != 1:
-        raise ValueError(f"the candidate must be a vector, got shape {y.shape}")
-    for k, t in enumerate(levels):
-        A, b, C, lo, up = t.A, t.b, t.C, t.l, t.u
-        if (
-            A.ndim != 2
-            or C.ndim != 2
-            or A.shape[1] != n
-            or C.shape[1] != n
-            or b.shape != (A.shape[0],)
-            or lo.shape != (C.shape[0],)
-            or up.shape != (C.shape[0],)
-        ):
-            raise ValueError(
-                f"level {k} ({t.name!r}): A {A.shape}, b {b.shape}, C {C.shape}, l {lo.shape}, "
-                f"u {up.shape} do not fit a candidate of {n} entries"
-            )
-
-
-def _not_finite(
-    tasks: list[LevelTask], y: Array, rows: tuple[Array, ...], bounds: tuple[Array, Array]
-) -> str:
-    """Why the certificate cannot be made ("" when every number is usable)."""
-    if not np.isfinite(y).all():
-        return "the candidate has a non-finite entry"
-    if (
-        not all(np.isfinite(M).all() for M in rows)
-        or np.isnan(bounds[0]).any()
-        or np.isnan(bounds[1]).any()
-    ):
-        for k, t in enumerate(tasks):
-            if not (np.isfinite(t.A).all() and np.isfinite(t.b).all() and np.isfinite(t.C).all()):
-                return f"level {k} ({t.name!r}) has a non-finite row or reference rate"
-        return "a level has a NaN bound"
-    return ""
-
-
-def _reason(code: int, v1: float, v2: float, primal: bool) -> str:
-    """The reference's reason for a level's failed solve (:mod:`methods.hqp.certify_kernels`)."""
-    if code == ck.ILL_POSED:
-        return f"exact point of norm {v1:.3g} (ill-posed)"
-    if code == ck.STATIONARY:
-        return f"stationarity {v1:.3g} > {v2:.3g}" + (" (primal)" if primal else "")
-    if code == ck.GREW:
-        return "primal iterate grew without bound (ill-posed)"
-    if primal:
-        return f"no KKT point after {MAX_PRIMAL} primal iterations"
-    return f"no KKT point after {MAX_CHANGES} active-set changes"
 
 
 def certify_lexicographic_numpy(
