@@ -112,7 +112,7 @@ def test_a_non_finite_row_is_refused_with_its_level() -> None:
     tasks[2] = LevelTask(t.name, A, b, t.C, t.l, t.u, t.in_names)
     cert = V.certify_lexicographic(tasks, _daqp_answer(stack))
     assert not cert.verified and cert.exact is None
-    assert cert.reason == f"level 2 ({t.name!r}) has a non-finite row or reference rate"
+    assert cert.reason == f"level {t.name!r}: non-finite or absurd entries (NaN or beyond 1e+150)"
 
 
 def test_nnls_matches_scipy() -> None:

@@ -12,7 +12,7 @@ import numpy as np
 from bench.contract import Array
 from methods.hqp import certify_kernels as ck
 from methods.hqp.certify_kernels import MAX_CHANGES, MAX_PRIMAL
-from methods.qp_formulation import LevelTask
+from methods.qp_formulation import LevelTask, find_bad_numbers
 
 
 def check_shapes(levels: list[LevelTask], y: Array) -> None:
@@ -40,19 +40,14 @@ def check_shapes(levels: list[LevelTask], y: Array) -> None:
 def not_finite(
     tasks: list[LevelTask], y: Array, rows: tuple[Array, ...], bounds: tuple[Array, Array]
 ) -> str:
-    """Why the certificate cannot be made ("" when every number is usable)."""
+    """Why the certificate cannot be made ("" when every number is usable): a non-finite
+    candidate entry, or (checked on the packed ``rows`` and ``bounds``) a non-finite row or
+    a NaN bound, named by the formulation's own check (:func:`find_bad_numbers`)."""
     if not np.isfinite(y).all():
         return "the candidate has a non-finite entry"
-    if (
-        not all(np.isfinite(M).all() for M in rows)
-        or np.isnan(bounds[0]).any()
-        or np.isnan(bounds[1]).any()
-    ):
-        for k, t in enumerate(tasks):
-            if not (np.isfinite(t.A).all() and np.isfinite(t.b).all() and np.isfinite(t.C).all()):
-                return f"level {k} ({t.name!r}) has a non-finite row or reference rate"
-        return "a level has a NaN bound"
-    return ""
+    if all(np.isfinite(M).all() for M in rows) and not any(np.isnan(v).any() for v in bounds):
+        return ""
+    return find_bad_numbers(tasks) or "a level has a non-finite entry"
 
 
 def kernel_reason(code: int, v1: float, v2: float, primal: bool) -> str:

@@ -157,30 +157,6 @@ def _safe(nrm: Array) -> Array:  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _rows(M: Array, keep: Mask) -> Array:  # pragma: no cover - compiled
-    """The rows of M where ``keep``."""
-    out = np.empty((int(keep.sum()), M.shape[1]))
-    r = 0
-    for i in range(M.shape[0]):
-        if keep[i]:
-            out[r] = M[i]
-            r += 1
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _entries(v: Array, keep: Mask) -> Array:  # pragma: no cover - compiled
-    """The entries of v where ``keep``."""
-    out = np.empty(int(keep.sum()))
-    r = 0
-    for i in range(v.size):
-        if keep[i]:
-            out[r] = v[i]
-            r += 1
-    return out
-
-
-@njit(cache=True, nogil=True)
 def _stack(M1: Array, M2: Array) -> Array:  # pragma: no cover - compiled
     """``vstack([M1, M2])``."""
     out = np.empty((M1.shape[0] + M2.shape[0], M1.shape[1]))
@@ -295,8 +271,8 @@ def _null_space(rows: Array, N: Array) -> Array:  # pragma: no cover - compiled
     keep = nrm > 0.0
     if not keep.any() or N.shape[1] == 0:
         return N
-    M = _mm(_rows(rows, keep), N)
-    kn = _entries(nrm, keep)
+    M = _mm(rows[keep], N)
+    kn = nrm[keep]
     for i in range(M.shape[0]):
         M[i] = M[i] / kn[i]
     _, S, Vt = _svd(M, True)
@@ -387,7 +363,7 @@ def _stationarity(
     lim = STATIONARITY * kn * _norm(res) + ROUNDING * kn * (kn * (1.0 + _norm(x)) + _norm(dd))
     if not P.any():
         return _norm(g), lim, np.zeros(0)
-    HPt = np.ascontiguousarray(_mm(_rows(Hu, P), N).T)
+    HPt = np.ascontiguousarray(_mm(Hu[P], N).T)
     _, rho, converged = nnls_nb(HPt, g)
     if not converged:
         rho = math.inf
@@ -405,8 +381,9 @@ def _pinned_step(
     d = N.shape[1]
     if not P.any():
         return np.zeros(d), np.eye(d), -1
-    HP = _mm(_rows(Hu, P), N)
-    qP = _entries(hbu, P) - _mv(_rows(Hu, P), x)
+    HuP = Hu[P]
+    HP = _mm(HuP, N)
+    qP = hbu[P] - _mv(HuP, x)
     U, sv, Vt = _svd(HP, True)
     r = _count(sv, PIN_RCOND)  # unit rows: an absolute cut
     zp = _pinv_apply(U, sv, Vt, r, qP)
@@ -422,8 +399,8 @@ def _piece(
 ) -> tuple[Array, Array, Array, Array]:  # pragma: no cover - compiled
     """(K, dd, point): the level's rows K (its equality rows and the rows S of G), their
     right-hand sides, and the least-squares point ``base + N Z w`` on the pinned face."""
-    K = _stack(A, _rows(G, S))
-    dd = _join(b, _entries(h, S))
+    K = _stack(A, G[S])
+    dd = _join(b, h[S])
     NZ = _mm(N, Z)
     w, _ = _level_lstsq(K, _mm(K, NZ), dd - _mv(K, base))
     return K, dd, base + _mv(NZ, w), NZ
@@ -663,8 +640,8 @@ def certify_nb(
         s = 1.0 + _norm(x)
         for i in range(gz.size):
             V[i] = V[i] and gz[i] < -max(FEAS_TOL * s * gn[i], delta)
-        N = _null_space(_stack(Ak, _rows(G, V)), N)
-        H, hb = _stack(H, _rows(G, ~V)), _join(hb, _entries(h, ~V))
+        N = _null_space(_stack(Ak, G[V]), N)
+        H, hb = _stack(H, G[~V]), _join(hb, h[~V])
     res_x = np.empty(n_tasks)
     for k in range(n_tasks):
         res_x[k] = _residual(*_level(A, b, C, lo, up, eq_off, in_off, k), x)
