@@ -36,6 +36,13 @@ alike on rows in rad, m or 1. Without damping this leaves the solution unchanged
 row and its rate scaled together, or a vector objective scaled uniformly, keep their
 least-squares minimizers); it only reweights conflicting objectives of one level (e.g. the
 lower- and upper-limit rows of a joint, both of unit norm, are unaffected).
+
+Back-ends: ``"numba"`` runs the whole recursion in one compiled call
+(:mod:`methods._classical_kernel`, on the rows gathered as for the paper's methods),
+``"numpy"`` follows the equations literally (``classical.numpy``); they agree to 1e-12. The
+compiled form is the default so that the cost comparison measures the recursion, not the
+interpreter: the numpy form took 27 times ``simetti``'s time on the paper Stack
+(docs/decisions.md, "A compiled classical recursion").
 """
 
 from __future__ import annotations
@@ -45,21 +52,30 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from bench.contract import Command, Method, Stack
+from bench.contract import Command, Level, Method, Stack
 from bench.params import Param
 from bench.registry import register_method
+from methods._classical_kernel import classical_kernel
+from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
 from methods.activation.pinv import (
     objective_scale,
     pinv_with_singular_values,
     resolve_pinv_defaults,
 )
-from methods.options import PINV_OPTIONS
+from methods.activation.simetti import register_numpy_backend
+from methods.options import BACKEND, PINV_OPTIONS
+
+
+def _finite_level(level: Level) -> bool:
+    return all(
+        np.isfinite(o.value).all() and np.isfinite(o.jacobian).all() for o in level.objectives
+    )
 
 
 @register_method(
     "classical",
     family="equality-converted priorities",
-    description="Siciliano-Slotine null-space recursion, inequalities as equalities (numpy)",
+    description="Siciliano-Slotine null-space recursion, inequalities as equalities (numba)",
     tags=("compared", "continuity"),
 )
 class Classical(Method):
@@ -77,8 +93,26 @@ class Classical(Method):
             low=0.0,
         ),
         *PINV_OPTIONS,
+        BACKEND,
     )
     perf_target_us: ClassVar[float | None] = None
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        p = self.params
+        self.settings = (
+            float(p["interior_fraction"]),
+            ROW_SCALING_CODES[p["row_scaling"]],
+            float(p["scale_floor"]),
+            float(p["singular_threshold"]),
+            float(p["singular_damping"]),
+            SHAPE_CODES[p["singular_shape"]],
+        )
+        self._flat = LayoutCache()
+
+    def setup(self, stack: Stack) -> None:
+        """Compile (or load from numba's cache) the kernel with one call on ``stack``."""
+        self.solve(stack)
 
     @classmethod
     def validate_params(cls, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -97,11 +131,29 @@ class Classical(Method):
     def solve(self, stack: Stack) -> Command:
         """Command for this tick (the recursion of the module docstring)."""
         try:
-            return self._solve(stack)
+            if self.params["backend"] == "numpy":
+                return self._solve_numpy(stack)
+            return self._solve_numba(stack)
         except np.linalg.LinAlgError as exc:  # an SVD that did not converge
             return Command.failure(stack, f"classical: LinAlgError: {exc}")
 
-    def _solve(self, stack: Stack) -> Command:
+    def _solve_numba(self, stack: Stack) -> Command:
+        flat = self._flat(stack.levels, gather_source(stack, "levels"))
+        if flat.jacobian.shape[1] != stack.n:
+            return Command.failure(
+                stack, f"classical: rows have {flat.jacobian.shape[1]} != {stack.n} columns"
+            )
+        y = np.empty(stack.n)
+        status = classical_kernel(flat[:4], self.settings, y)
+        if status < 0:
+            bad = next((lv.name for lv in stack.levels if not _finite_level(lv)), "?")
+            return Command.failure(stack, f"classical: bad rows in level {bad!r}")
+        if status > 0:
+            name = stack.levels[status - 1].name
+            return Command.failure(stack, f"classical: non-finite result at level {name!r}")
+        return Command(qdot=y[: stack.n_arm], v=y[stack.n_arm :])
+
+    def _solve_numpy(self, stack: Stack) -> Command:
         p = self.params
         scaling, floor = p["row_scaling"], p["scale_floor"]
         pinv = (p["singular_threshold"], p["singular_damping"], p["singular_shape"])
@@ -128,3 +180,8 @@ class Classical(Method):
         if not np.isfinite(y).all():
             return Command.failure(stack, "classical: non-finite result")
         return Command(qdot=y[: stack.n_arm], v=y[stack.n_arm :])
+
+
+@register_numpy_backend("classical", "equality-converted priorities")
+class ClassicalNumpy(Classical):
+    """:class:`Classical` with ``backend="numpy"`` by default (:func:`register_numpy_backend`)."""

@@ -6,11 +6,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_simetti import equality_stack, lexicographic_reference
+from test_simetti import RNG_SPECS, equality_stack, lexicographic_reference
 
+from bench import registry
 from bench.contract import Level, Objective, Stack
 from bench.params import ParamError
+from bench.perf import paper_stack
 from bench.testing import LevelSpec, random_stack
+from methods._classical_kernel import _pinv_nb
+from methods.activation.pinv import pinv_with_singular_values
 from methods.classical import Classical
 
 
@@ -97,3 +101,63 @@ def test_objective_scaling_does_not_change_the_undamped_solution(seed):
         )
     # with the default damping, the command no longer depends on the objectives' units
     np.testing.assert_allclose(Classical().solve(scaled).y, Classical().solve(st).y, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"interior_fraction": 0.3, "singular_shape": "quadratic", "singular_threshold": 0.5},
+        {"row_scaling": "none"},
+        {"row_scaling": "frobenius", "singular_threshold": 0.1, "singular_damping": 0.01},
+    ],
+)
+def test_compiled_kernel_agrees_with_the_numpy_reference(variant):
+    nb = Classical(backend="numba", **variant)
+    ref = Classical(backend="numpy", **variant)
+    errors = []
+    for seed in range(60):
+        st = random_stack(np.random.default_rng(seed), RNG_SPECS[seed % len(RNG_SPECS)])
+        a, b = nb.solve(st), ref.solve(st)
+        assert a.ok and b.ok, (a.reason, b.reason)
+        errors.append(np.abs(a.y - b.y).max() / (1.0 + np.abs(b.y).max()))
+    # typical agreement is 1e-15 on scaled rows, 1e-13 on raw ones; on rank-deficient levels
+    # the damped inverse's condition number (up to ||X||^2 / p_bar(0)) bounds how far two
+    # correct evaluations drift apart (undamped, eta 1e-7, they drift by 2e-4 on these
+    # stacks: singular values just above eta are inverted exactly; not a test of the kernel)
+    assert np.median(errors) < 1e-12
+    assert max(errors) < 2e-11
+
+
+def test_the_registered_numpy_reference_and_the_kernel_agree_on_the_paper_stack():
+    st = paper_stack()
+    a = registry.resolve_method("classical").make().solve(st)
+    b = registry.resolve_method("classical.numpy").make().solve(st)
+    assert a.ok and b.ok
+    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-12)
+    assert registry.resolve_method("classical").make().params["backend"] == "numba"
+
+
+def test_a_one_row_level_takes_the_closed_form_of_its_svd():
+    rng = np.random.default_rng(3)
+    for scale in (1.0, 0.2, 1e-3, 0.0):
+        x = scale * rng.standard_normal((1, 11))
+        got = _pinv_nb(x, 0.3, 0.04, 0)
+        want, _ = pinv_with_singular_values(x, 0.3, 0.04)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, abs(want).max()))
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_non_finite_row_fails_naming_its_level(backend):
+    st = random_stack(np.random.default_rng(0), [LevelSpec(2), LevelSpec(3, kind="mixed")])
+    lv = st.levels[1]
+    bad = dataclasses.replace(lv.objectives[0], value=np.array([np.nan]))
+    levels = (st.levels[0], Level(lv.name, (bad, *lv.objectives[1:])))
+    cmd = Classical(backend=backend).solve(Stack(levels, 7, 4, 0.01, validate=False))
+    assert not cmd.ok and repr(lv.name) in cmd.reason
+
+
+def test_rows_of_the_wrong_width_fail_with_a_reason():
+    o = Objective("e", "equality", np.zeros(2), np.ones((2, 9)))
+    cmd = Classical().solve(Stack((Level("e", (o,)),), 7, 4, 0.01, validate=False))
+    assert not cmd.ok and "columns" in cmd.reason
