@@ -67,6 +67,13 @@ The law is continuous in the data (e_o is continuous, p_bar is continuous). Para
 :data:`GRADIENT_PROJECTION_PARAMS`; ``gradient_projection`` is the plain form (kappa = 1,
 w = 1), kept by a sweep of kappa and w (docs/decisions.md, "Gradient projection"; w = 10
 leaves the task inexact under the damping and misses the grasp).
+
+Back-ends: ``"numba"`` computes eqs. (1)-(3) in one compiled call
+(:mod:`methods._gradient_projection_kernel`, on the rows gathered as for the paper's methods),
+``"numpy"`` follows them literally (:meth:`GradientProjection.build`,
+``gradient_projection.numpy``); they agree to 1e-12. The compiled form is the default so that
+the cost comparison measures the law, not the interpreter (docs/decisions.md, "Compiled
+classical and gradient-projection laws").
 """
 
 from __future__ import annotations
@@ -79,12 +86,15 @@ import numpy as np
 from bench.contract import Array, Command, Method, Objective, Stack
 from bench.params import Param
 from bench.registry import register_method
+from methods._gradient_projection_kernel import gradient_projection_kernel
+from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
 from methods.activation.pinv import (
     objective_scale,
     pinv_with_singular_values,
     resolve_pinv_defaults,
 )
-from methods.options import PINV_OPTIONS, TupleParam
+from methods.activation.simetti import register_numpy_backend
+from methods.options import BACKEND, PINV_OPTIONS, TupleParam
 
 GRADIENT_PROJECTION_PARAMS: tuple[Param, ...] = (
     Param(
@@ -117,6 +127,7 @@ GRADIENT_PROJECTION_PARAMS: tuple[Param, ...] = (
         type="str",
     ),
     *PINV_OPTIONS,
+    BACKEND,
 )
 """Parameters of :class:`GradientProjection` (the task's damped least squares: PINV_OPTIONS)."""
 
@@ -169,7 +180,7 @@ def compute_penetration(kind: str, value: float, bound: float, band: float) -> f
     "gradient_projection",
     family="gradient projection",
     description="Liegeois 1977: end-effector task by damped least squares, inequality and "
-    "vehicle-motion gradients projected into its null space (numpy)",
+    "vehicle-motion gradients projected into its null space (numba)",
     tags=("compared", "continuity"),
 )
 class GradientProjection(Method):
@@ -181,6 +192,26 @@ class GradientProjection(Method):
 
     PARAMS = GRADIENT_PROJECTION_PARAMS
     perf_target_us: ClassVar[float | None] = None
+
+    def __init__(self, **params: Any) -> None:
+        super().__init__(**params)
+        p = self.params
+        self.settings = (
+            float(p["gradient_gain"]),
+            float(p["vehicle_damping"]),
+            float(p["vehicle_weight"]),
+            ROW_SCALING_CODES[p["row_scaling"]],
+            float(p["scale_floor"]),
+            float(p["singular_threshold"]),
+            float(p["singular_damping"]),
+            SHAPE_CODES[p["singular_shape"]],
+        )
+        self._flat = LayoutCache()
+        self._vehicle: tuple[list[str], np.ndarray] | None = None
+
+    def setup(self, stack: Stack) -> None:
+        """Compile (or load from numba's cache) the kernel with one call on ``stack``."""
+        self.solve(stack)
 
     @classmethod
     def validate_params(cls, params: Mapping[str, Any]) -> dict[str, Any]:
@@ -257,6 +288,43 @@ class GradientProjection(Method):
 
     def solve(self, stack: Stack) -> Command:
         """Command of eq. (3)."""
+        if self.params["backend"] == "numba":
+            return self._solve_numba(stack)
+        return self._solve_numpy(stack)
+
+    def _vehicle_flags(self, names: list[str]) -> np.ndarray:
+        """(n_obj,) bool: the objectives of ``vehicle_objectives``, kept per names list (the
+        layout cache hands out the same list while the structure holds)."""
+        hit = self._vehicle
+        if hit is None or hit[0] is not names:
+            wanted = set(self.params["vehicle_objectives"])
+            hit = self._vehicle = (names, np.array([x in wanted for x in names], dtype=bool))
+        return hit[1]
+
+    def _solve_numba(self, stack: Stack) -> Command:
+        flat = self._flat(stack.levels, gather_source(stack, "levels"))
+        if flat.jacobian.shape[1] != stack.n:
+            return Command.failure(
+                stack,
+                f"gradient_projection: rows have {flat.jacobian.shape[1]} != {stack.n} columns",
+            )
+        y = np.empty(stack.n)
+        diag = np.empty(3)
+        vehicle = self._vehicle_flags(flat.names)
+        try:
+            status = gradient_projection_kernel(
+                flat[:4], vehicle, self.settings, stack.n_arm, y, diag
+            )
+        except np.linalg.LinAlgError as exc:  # an SVD that did not converge
+            return Command.failure(stack, f"gradient_projection: LinAlgError: {exc}")
+        if status != 0:
+            return Command.failure(stack, "gradient_projection: non-finite result")
+        cost, in_band, secondary = diag.tolist()
+        return Command.from_y(
+            y, stack.n_arm, {"cost": cost, "in_band": in_band, "secondary_norm": secondary}
+        )
+
+    def _solve_numpy(self, stack: Stack) -> Command:
         try:
             # absurd entries (a stack built with validate=False) overflow: reported below
             with np.errstate(over="ignore", invalid="ignore"):
@@ -273,3 +341,9 @@ class GradientProjection(Method):
             "secondary_norm": float(np.linalg.norm(secondary)),
         }
         return Command.from_y(y, stack.n_arm, diag)
+
+
+@register_numpy_backend("gradient_projection", "gradient projection")
+class GradientProjectionNumpy(GradientProjection):
+    """:class:`GradientProjection` with ``backend="numpy"`` by default
+    (:func:`register_numpy_backend`)."""

@@ -7,6 +7,7 @@ import pytest
 
 from bench.contract import Level, Objective, Stack
 from bench.params import ParamError
+from bench.perf import paper_stack
 from bench.registry import make_method, method_tags
 from bench.testing import LevelSpec, random_stack
 from methods.gradient_projection import GradientProjection, compute_penetration
@@ -61,7 +62,9 @@ def test_without_gains_the_command_is_the_task_solution() -> None:
     stack = _stack(rng)
     m = make_method("gradient_projection", gradient_gain=0.0, vehicle_damping=0.0)
     pg = m.build(stack)
-    np.testing.assert_array_equal(m.solve(stack).y, pg.y_task)
+    ref = make_method("gradient_projection.numpy", gradient_gain=0.0, vehicle_damping=0.0)
+    np.testing.assert_array_equal(ref.solve(stack).y, pg.y_task)
+    np.testing.assert_allclose(m.solve(stack).y, pg.y_task, rtol=0, atol=1e-14)  # compiled
     np.testing.assert_allclose(pg.y_task, np.linalg.pinv(pg.J) @ pg.xdot, atol=1e-12)
 
 
@@ -175,3 +178,49 @@ def test_parameters_are_checked() -> None:
     with pytest.raises(ParamError, match="gradient_gain"):
         make_method("gradient_projection", gradient_gain=-1.0)
     assert isinstance(make_method("gradient_projection"), GradientProjection)
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"vehicle_weight": 10.0, "gradient_gain": 2.0},
+        {"vehicle_damping": 0.0, "row_scaling": "frobenius", "singular_shape": "quadratic"},
+        {"row_scaling": "none", "vehicle_objectives": ()},
+    ],
+)
+def test_compiled_kernel_agrees_with_the_numpy_reference(variant: dict) -> None:
+    nb = make_method("gradient_projection", backend="numba", **variant)
+    ref = make_method("gradient_projection", backend="numpy", **variant)
+    rng = np.random.default_rng(7)
+    errors = []
+    for k in range(60):
+        st = _stack(rng, well_conditioned=k % 2 == 0) if k % 3 else random_stack(rng, SPECS)
+        a, b = nb.solve(st), ref.solve(st)
+        assert a.ok and b.ok, (a.reason, b.reason)
+        errors.append(np.abs(a.y - b.y).max() / (1.0 + np.abs(b.y).max()))
+        assert a.diagnostics.keys() == b.diagnostics.keys()
+        for key, val in b.diagnostics.items():
+            assert a.diagnostics[key] == pytest.approx(val, rel=1e-10, abs=1e-12), key
+    assert np.median(errors) < 1e-13
+    assert max(errors) < 2e-11
+
+
+def test_the_registered_numpy_reference_and_the_kernel_agree_on_the_paper_stack() -> None:
+    st = paper_stack()
+    a = make_method("gradient_projection").solve(st)
+    b = make_method("gradient_projection.numpy").solve(st)
+    assert a.ok and b.ok and make_method("gradient_projection").params["backend"] == "numba"
+    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_non_finite_row_fails_with_a_reason(backend: str) -> None:
+    st = _stack(np.random.default_rng(2))
+    ee = st.levels[2].objectives[0]
+    bad = Objective("ee_position", "equality", np.full(6, np.nan), ee.jacobian, gain=ee.gain)
+    levels = (*st.levels[:2], Level("ee_position", (bad,)), st.levels[3])
+    cmd = make_method("gradient_projection", backend=backend).solve(
+        Stack(levels, st.n_arm, st.n_vehicle, st.dt, validate=False)
+    )
+    assert not cmd.ok and "non-finite" in cmd.reason

@@ -15,8 +15,9 @@ def test_methods_sharing_kernel_modules_are_grouped_and_kernel_free_methods_left
     assert where["simetti"] == where["simetti_dp"] == where["simetti.paper"]
     assert where["icat"] == where["icat_dp"]
     assert where["classical"] == where["classical.numpy"] != where["simetti"]
+    assert where["gradient_projection"] == where["gradient_projection.numpy"]
     assert where["hqp_daqp"] != where["simetti"]
-    for kernel_free in ("weighted_qp", "pink", "gradient_projection"):
+    for kernel_free in ("weighted_qp", "pink", "mink"):
         assert kernel_free not in where
     assert warm._kernel_modules(registry.resolve_method("idv").cls()) >= {
         "methods.set_based._kernels"
