@@ -42,7 +42,7 @@ Back-ends: ``"numba"`` runs the whole recursion in one compiled call
 ``"numpy"`` follows the equations literally (``classical.numpy``); they agree to 1e-12. The
 compiled form is the default so that the cost comparison measures the recursion, not the
 interpreter: the numpy form took 27 times ``simetti``'s time on the paper Stack
-(docs/decisions.md, "A compiled classical recursion").
+(docs/decisions.md, "Compiled classical and gradient-projection laws").
 """
 
 from __future__ import annotations
