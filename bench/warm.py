@@ -65,11 +65,20 @@ def _imports(module: ModuleType) -> set[str]:
 
 
 def _dispatchers(name: str) -> list[object]:
-    """The numba dispatchers defined or imported at the top of module ``name``."""
+    """The numba dispatchers defined or imported at the top of module ``name``, and those of
+    the same package's modules it binds as modules (``from methods.hqp import
+    certify_kernels as ck``: the certificate's kernels, most of the exact methods' compile)."""
     from numba.core.registry import CPUDispatcher
 
     mod = importlib.import_module(name)
-    return [obj for obj in list(vars(mod).values()) if isinstance(obj, CPUDispatcher)]
+    package = name.split(".")[0] + "."
+    found: list[object] = []
+    for obj in list(vars(mod).values()):
+        if isinstance(obj, CPUDispatcher):
+            found.append(obj)
+        elif isinstance(obj, ModuleType) and obj is not mod and obj.__name__.startswith(package):
+            found += [d for d in list(vars(obj).values()) if isinstance(d, CPUDispatcher)]
+    return found
 
 
 _KERNEL_MODULES: dict[type, frozenset[str]] = {}

@@ -22,6 +22,13 @@ def test_methods_sharing_kernel_modules_are_grouped_and_kernel_free_methods_left
     assert warm._kernel_modules(registry.resolve_method("idv").cls()) >= {
         "methods.set_based._kernels"
     }  # idv imports its kernel inside a function: found from the source
+    # the certificate's kernels, bound as a module (``certify_kernels as ck``) in verify.py,
+    # count for the exact methods' group: the longest compile starts early
+    assert warm._kernel_modules(registry.resolve_method("hqp_daqp").cls()) == {
+        "methods.hqp.kernels",
+        "methods.hqp.certify_kernels",
+    }
+    assert where["hqp_daqp"] == where["cascade_qp.osqp"] < where["simetti"]
     sizes = [
         warm._size(frozenset(warm._kernel_modules(registry.resolve_method(g[0]).cls())))
         for g in groups
