@@ -375,14 +375,18 @@ class Fidelity:
 
 
 def _timed_solve(method: Method, stack: Stack) -> tuple[Command, int, int]:
-    """``method.solve(stack)`` with its wall and thread-CPU times [ns]."""
-    t0 = time.perf_counter_ns()
+    """``method.solve(stack)`` with its wall and thread-CPU times [ns].
+
+    The wall clock is read inside the CPU clock: a thread-CPU reading is a system call of
+    about 2.3 us here (a wall reading 0.3 us), and with the two inside the wall window every
+    solve time carried about 4.6 us that were the clocks'."""
     c0 = time.thread_time_ns()
+    t0 = time.perf_counter_ns()
     try:
         cmd = method.solve(stack)
     finally:
-        c1 = time.thread_time_ns()
         t1 = time.perf_counter_ns()
+        c1 = time.thread_time_ns()
     return cmd, t1 - t0, c1 - c0
 
 
