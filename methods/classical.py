@@ -38,7 +38,7 @@ least-squares minimizers); it only reweights conflicting objectives of one level
 lower- and upper-limit rows of a joint, both of unit norm, are unaffected).
 
 Back-ends: ``"numba"`` runs the whole recursion in one compiled call
-(:mod:`methods._classical_kernel`, on the rows gathered as for the paper's methods),
+(:mod:`methods._dls_kernels`, on the rows gathered as for the paper's methods),
 ``"numpy"`` follows the equations literally (``classical.numpy``); they agree to 1e-12. The
 compiled form is the default so that the cost comparison measures the recursion, not the
 interpreter: the numpy form took 27 times ``simetti``'s time on the paper Stack
@@ -55,7 +55,7 @@ import numpy as np
 from bench.contract import Command, Level, Method, Stack
 from bench.params import Param
 from bench.registry import register_method
-from methods._classical_kernel import classical_kernel
+from methods._dls_kernels import classical_kernel
 from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
 from methods.activation.pinv import (
     objective_scale,

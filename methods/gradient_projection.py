@@ -69,7 +69,7 @@ w = 1), kept by a sweep of kappa and w (docs/decisions.md, "Gradient projection"
 leaves the task inexact under the damping and misses the grasp).
 
 Back-ends: ``"numba"`` computes eqs. (1)-(3) in one compiled call
-(:mod:`methods._gradient_projection_kernel`, on the rows gathered as for the paper's methods),
+(:mod:`methods._dls_kernels`, on the rows gathered as for the paper's methods),
 ``"numpy"`` follows them literally (:meth:`GradientProjection.build`,
 ``gradient_projection.numpy``); they agree to 1e-12. The compiled form is the default so that
 the cost comparison measures the law, not the interpreter (docs/decisions.md, "Compiled
@@ -86,7 +86,7 @@ import numpy as np
 from bench.contract import Array, Command, Method, Objective, Stack
 from bench.params import Param
 from bench.registry import register_method
-from methods._gradient_projection_kernel import gradient_projection_kernel
+from methods._dls_kernels import gradient_projection_kernel
 from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
 from methods.activation.pinv import (
     objective_scale,

@@ -13,7 +13,7 @@ from bench.contract import Level, Objective, Stack
 from bench.params import ParamError
 from bench.perf import paper_stack
 from bench.testing import LevelSpec, random_stack
-from methods._classical_kernel import _pinv_nb
+from methods._dls_kernels import _pinv_nb
 from methods.activation.pinv import pinv_with_singular_values
 from methods.classical import Classical
 

@@ -14,7 +14,7 @@ def test_methods_sharing_kernel_modules_are_grouped_and_kernel_free_methods_left
     assert where["set_based"] == where["idv"] == where["sns"]  # methods.set_based._kernels
     assert where["simetti"] == where["simetti_dp"] == where["simetti.paper"]
     assert where["icat"] == where["icat_dp"]
-    assert where["classical"] == where["classical.numpy"] != where["simetti"]
+    assert where["classical"] == where["gradient_projection.numpy"] != where["simetti"]
     assert where["gradient_projection"] == where["gradient_projection.numpy"]
     assert where["hqp_daqp"] != where["simetti"]
     for kernel_free in ("weighted_qp", "pink", "mink"):
