@@ -56,7 +56,7 @@ from bench.contract import Command, Level, Method, Stack
 from bench.params import Param
 from bench.registry import register_method
 from methods._dls_kernels import classical_kernel
-from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
+from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_levels
 from methods.activation.pinv import (
     objective_scale,
     pinv_with_singular_values,
@@ -138,11 +138,9 @@ class Classical(Method):
             return Command.failure(stack, f"classical: LinAlgError: {exc}")
 
     def _solve_numba(self, stack: Stack) -> Command:
-        flat = self._flat(stack.levels, gather_source(stack, "levels"))
-        if flat.jacobian.shape[1] != stack.n:
-            return Command.failure(
-                stack, f"classical: rows have {flat.jacobian.shape[1]} != {stack.n} columns"
-            )
+        flat, why = gather_levels(self._flat, stack)
+        if why:
+            return Command.failure(stack, f"classical: {why}")
         y = np.empty(stack.n)
         status = classical_kernel(flat[:4], self.settings, y)
         if status < 0:

@@ -87,7 +87,7 @@ from bench.contract import Array, Command, Method, Objective, Stack
 from bench.params import Param
 from bench.registry import register_method
 from methods._dls_kernels import gradient_projection_kernel
-from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_source
+from methods.activation.arrays import ROW_SCALING_CODES, SHAPE_CODES, LayoutCache, gather_levels
 from methods.activation.pinv import (
     objective_scale,
     pinv_with_singular_values,
@@ -302,12 +302,9 @@ class GradientProjection(Method):
         return hit[1]
 
     def _solve_numba(self, stack: Stack) -> Command:
-        flat = self._flat(stack.levels, gather_source(stack, "levels"))
-        if flat.jacobian.shape[1] != stack.n:
-            return Command.failure(
-                stack,
-                f"gradient_projection: rows have {flat.jacobian.shape[1]} != {stack.n} columns",
-            )
+        flat, why = gather_levels(self._flat, stack)
+        if why:
+            return Command.failure(stack, f"gradient_projection: {why}")
         y = np.empty(stack.n)
         diag = np.empty(3)
         vehicle = self._vehicle_flags(flat.names)

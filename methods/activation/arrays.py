@@ -112,6 +112,15 @@ def flatten_levels(levels: Sequence[Level]) -> FlatLevels:
     )
 
 
+def gather_levels(cache: LayoutCache, stack: Stack, attr: str = "levels") -> tuple[Any, str]:
+    """``stack``'s ``attr`` levels flattened through ``cache`` (one gather of the builder's
+    buffer while its layout holds), and why their rows do not fit the stack's n columns
+    ("" when they do): the kernels read without bounds checks."""
+    flat = cache(getattr(stack, attr), gather_source(stack, attr))
+    k = flat.jacobian.shape[1]
+    return flat, ("" if k == stack.n else f"rows have {k} != {stack.n} columns")
+
+
 def gather_source(stack: Stack, attr: str) -> Any:
     """The builder's gather entry of ordering ``attr`` (``"levels"``, ``"arm_levels"``,
     ``"vehicle_levels"``) for :class:`LayoutCache`, or None (:data:`GATHER_KEY`)."""

@@ -36,7 +36,7 @@ import numpy as np
 from bench.contract import Array, Command, Level, Method, Stack
 from bench.params import Param
 from bench.registry import register_method, register_variant
-from methods.activation.arrays import LayoutCache, gather_source, kernel_settings
+from methods.activation.arrays import LayoutCache, gather_levels, kernel_settings
 from methods.activation.functions import (
     ACTIVATIONS,
     EQUALITY_SCALINGS,
@@ -220,12 +220,11 @@ class Simetti(PaperMethod):
         return Command(qdot=y[: stack.n_arm], v=y[stack.n_arm :], diagnostics=alphas)
 
     def _solve_numba(self, stack: Stack) -> Command:
-        flat = self._flat(stack.levels, gather_source(stack, "levels"))
-        jac = flat.jacobian
-        if jac.shape[1] != stack.n:
-            return Command.failure(stack, f"simetti: rows have {jac.shape[1]} != n columns")
+        flat, why = gather_levels(self._flat, stack)
+        if why:
+            return Command.failure(stack, f"simetti: {why}")
         y = np.empty(stack.n)
-        alpha = np.empty(jac.shape[0])
+        alpha = np.empty(flat.jacobian.shape[0])
         status = simetti_kernel(flat[:4], self.settings, y, alpha)
         diag = self.alpha_diag(flat.inequality_names, alpha[flat.inequality_rows])
         if status != 0:
