@@ -44,6 +44,10 @@ FINAL_FAIL = 100000
 EPS = SINGULAR_EPSILON
 BASIS_TOL = 1e-9
 """Relative residual below which a row adds no direction to the basis of the rows so far."""
+QL_MAX = 16
+"""Largest symmetric matrix decomposed by :func:`_sym_eig_nb`; larger ones by LAPACK."""
+QL_ITERATIONS = 60
+"""QL iterations per eigenvalue before :func:`_sym_eig_nb` gives up (LAPACK then decides)."""
 PROJ_TOL = 1e-12
 """Largest distance of ``s g(s)`` from {0, 1} for which a level's ``X^{#,A,I} X`` counts as
 an orthogonal projector (the fast path of the module docstring)."""
@@ -74,6 +78,165 @@ def _gain_nb(s, th, lam, form):  # pragma: no cover
 
 
 @njit(cache=True)
+def _sym_eig_nb(a):  # pragma: no cover
+    """Eigenvalues (unordered), eigenvectors (columns) and convergence of the symmetric
+    (k, k) ``a``: Householder reduction to tridiagonal form then the implicit QL iteration
+    (the EISPACK procedures tred2 and tql2 of Wilkinson and Reinsch, Handbook for Automatic
+    Computation vol. II, contributions II/2 and II/3, in the form of the public-domain JAMA
+    library). Backward stable like LAPACK's dsyevd and two to three times faster at the
+    sizes of a level (k <= 11: LAPACK's call and workspace overhead dominates there;
+    docs/decisions.md, "Small eigen-decompositions in the icat kernel"). The third result
+    is False when an eigenvalue took more than :data:`QL_ITERATIONS` iterations."""
+    n = a.shape[0]
+    v = a.copy()
+    d = np.empty(n)
+    e = np.empty(n)
+    for j in range(n):
+        d[j] = v[n - 1, j]
+    for i in range(n - 1, 0, -1):
+        scale = 0.0
+        h = 0.0
+        for k in range(i):
+            scale += abs(d[k])
+        if scale == 0.0:
+            e[i] = d[i - 1]
+            for j in range(i):
+                d[j] = v[i - 1, j]
+                v[i, j] = 0.0
+                v[j, i] = 0.0
+        else:
+            for k in range(i):
+                d[k] /= scale
+                h += d[k] * d[k]
+            f = d[i - 1]
+            g = math.sqrt(h)
+            if f > 0.0:
+                g = -g
+            e[i] = scale * g
+            h = h - f * g
+            d[i - 1] = f - g
+            for j in range(i):
+                e[j] = 0.0
+            for j in range(i):
+                f = d[j]
+                v[j, i] = f
+                g = e[j] + v[j, j] * f
+                for k in range(j + 1, i):
+                    g += v[k, j] * d[k]
+                    e[k] += v[k, j] * f
+                e[j] = g
+            f = 0.0
+            for j in range(i):
+                e[j] /= h
+                f += e[j] * d[j]
+            hh = f / (h + h)
+            for j in range(i):
+                e[j] -= hh * d[j]
+            for j in range(i):
+                f = d[j]
+                g = e[j]
+                for k in range(j, i):
+                    v[k, j] -= f * e[k] + g * d[k]
+                d[j] = v[i - 1, j]
+                v[i, j] = 0.0
+        d[i] = h
+    for i in range(n - 1):
+        v[n - 1, i] = v[i, i]
+        v[i, i] = 1.0
+        h = d[i + 1]
+        if h != 0.0:
+            for k in range(i + 1):
+                d[k] = v[k, i + 1] / h
+            for j in range(i + 1):
+                g = 0.0
+                for k in range(i + 1):
+                    g += v[k, i + 1] * v[k, j]
+                for k in range(i + 1):
+                    v[k, j] -= g * d[k]
+        for k in range(i + 1):
+            v[k, i + 1] = 0.0
+    for j in range(n):
+        d[j] = v[n - 1, j]
+        v[n - 1, j] = 0.0
+    v[n - 1, n - 1] = 1.0
+    e[0] = 0.0
+    # tql2: implicit QL on the tridiagonal (d, e), rotations accumulated in v
+    for i in range(1, n):
+        e[i - 1] = e[i]
+    e[n - 1] = 0.0
+    f = 0.0
+    tst1 = 0.0
+    eps = 2.220446049250313e-16
+    for lo in range(n):
+        tst1 = max(tst1, abs(d[lo]) + abs(e[lo]))
+        m = lo
+        while m < n - 1:
+            if abs(e[m]) <= eps * tst1:
+                break
+            m += 1
+        if m > lo:
+            it = 0
+            while True:
+                it += 1
+                if it > QL_ITERATIONS:
+                    return d, v, False
+                g = d[lo]
+                p = (d[lo + 1] - g) / (2.0 * e[lo])
+                r = math.hypot(p, 1.0)
+                if p < 0.0:
+                    r = -r
+                d[lo] = e[lo] / (p + r)
+                d[lo + 1] = e[lo] * (p + r)
+                dl1 = d[lo + 1]
+                h = g - d[lo]
+                for i in range(lo + 2, n):
+                    d[i] -= h
+                f += h
+                p = d[m]
+                c = 1.0
+                c2 = c
+                c3 = c
+                el1 = e[lo + 1]
+                s = 0.0
+                s2 = 0.0
+                for i in range(m - 1, lo - 1, -1):
+                    c3 = c2
+                    c2 = c
+                    s2 = s
+                    g = c * e[i]
+                    h = c * p
+                    r = math.hypot(p, e[i])
+                    e[i + 1] = s * r
+                    s = e[i] / r
+                    c = p / r
+                    p = c * d[i] - s * g
+                    d[i + 1] = h + s * (c * g + s * d[i])
+                    for k in range(n):
+                        h = v[k, i + 1]
+                        v[k, i + 1] = s * v[k, i] + c * h
+                        v[k, i] = c * v[k, i] - s * h
+                p = -s * s2 * c3 * el1 * e[lo] / dl1
+                e[lo] = s * p
+                d[lo] = c * p
+                if not abs(e[lo]) > eps * tst1:
+                    break
+        d[lo] = d[lo] + f
+        e[lo] = 0.0
+    return d, v, True
+
+
+@njit(cache=True)
+def _eigh_nb(a):  # pragma: no cover
+    """Eigenvalues (unordered) and eigenvectors of the finite symmetric ``a``:
+    :func:`_sym_eig_nb` up to :data:`QL_MAX`, LAPACK beyond or if it did not converge."""
+    if a.shape[0] <= QL_MAX:
+        w, v, ok = _sym_eig_nb(a)
+        if ok:
+            return w, v
+    return np.linalg.eigh(a)
+
+
+@njit(cache=True)
 def _sym_gain_nb(mat, th, lam, form, out):  # pragma: no cover
     """out = V g(S) V^T for the symmetric (k, k) ``mat`` = V S V^T.
 
@@ -92,7 +255,7 @@ def _sym_gain_nb(mat, th, lam, form, out):  # pragma: no cover
         return min(sg, abs(1.0 - sg))
     if not _all_finite(mat):
         return -1.0
-    w, v = np.linalg.eigh(mat)
+    w, v = _eigh_nb(mat)
     g = np.empty(k)
     dev = 0.0
     for i in range(k):
@@ -141,7 +304,7 @@ def row_terms_nb(
                 if not _all_finite(gram):
                     norm = math.inf
                 else:
-                    norm = math.sqrt(max(np.linalg.eigvalsh(gram)[m - 1], 0.0))
+                    norm = math.sqrt(max(_eigh_nb(gram)[0].max(), 0.0))
             c = max(norm, floor)
         inv = 1.0 / c
         for i in range(row, row + m):
