@@ -44,8 +44,10 @@ FINAL_FAIL = 100000
 EPS = SINGULAR_EPSILON
 BASIS_TOL = 1e-9
 """Relative residual below which a row adds no direction to the basis of the rows so far."""
-QL_MAX = 16
-"""Largest symmetric matrix decomposed by :func:`_sym_eig_nb`; larger ones by LAPACK."""
+QL_MAX = 48
+"""Largest symmetric matrix decomposed by :func:`_sym_eig_nb`; larger ones by LAPACK (QL
+measured faster here up to 40 rows: 27 against 50 us at 12, 218 against 280 us at 30, 490
+against 539 us at 40)."""
 QL_ITERATIONS = 60
 """QL iterations per eigenvalue before :func:`_sym_eig_nb` gives up (LAPACK then decides)."""
 PROJ_TOL = 1e-12
@@ -83,10 +85,11 @@ def _sym_eig_nb(a):  # pragma: no cover
     (k, k) ``a``: Householder reduction to tridiagonal form then the implicit QL iteration
     (the EISPACK procedures tred2 and tql2 of Wilkinson and Reinsch, Handbook for Automatic
     Computation vol. II, contributions II/2 and II/3, in the form of the public-domain JAMA
-    library). Backward stable like LAPACK's dsyevd and two to three times faster at the
-    sizes of a level (k <= 11: LAPACK's call and workspace overhead dominates there;
-    docs/decisions.md, "Small eigen-decompositions in the icat kernel"). The third result
-    is False when an eigenvalue took more than :data:`QL_ITERATIONS` iterations."""
+    library). Backward stable like LAPACK's dsyevd, two to three times faster at the sizes
+    of a level (k <= 11, where LAPACK's call and workspace overhead dominates) and still
+    ahead at 40 rows (docs/decisions.md, "Small eigen-decompositions in the icat kernel").
+    The third result is False when an eigenvalue took more than :data:`QL_ITERATIONS`
+    iterations."""
     n = a.shape[0]
     v = a.copy()
     d = np.empty(n)
