@@ -13,8 +13,9 @@ was already finished), so a sweep that fails or is interrupted before that leave
 folder as it was (a folder it created is removed again).
 
 Each run's settings hash covers its settings (:meth:`bench.runner.RunSpec.settings`) and
-the hash of its method's source (:func:`method_source_hash`), so editing a method's file
-reruns its runs on resume instead of skipping them as finished.
+the hash of its method's source (:func:`method_source_hash`: its file and the method files
+it imports), so editing a method's file, its kernel or a helper it imports reruns its runs on
+resume instead of skipping them as finished.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ from typing import Any
 from bench import registry
 from bench.estimate import human, sweep_seconds
 from bench.executors import LocalExecutor
-from bench.integrity import sha256_file
 from bench.lock import FolderLock
 from bench.options import OptionError, check_out_dir
 from bench.options import check as check_option
@@ -41,6 +41,7 @@ from bench.registry import MethodSpec, UnknownMethodError
 from bench.results import ResultsDir, ResultsError, settings_hash, write_meta
 from bench.runner import RunSpec, slug
 from bench.scenario import Suite
+from bench.source_hash import source_files, source_hash
 
 
 class SweepError(ValueError):
@@ -192,30 +193,33 @@ def config_of(cfg: SweepConfig) -> dict[str, Any]:
 
 
 def method_source_hash(ms: MethodSpec) -> str:
-    """SHA-256 (16 hex digits) of the file defining a method's class ("" if unknown).
+    """SHA-256 (16 hex digits) of a method's source files ("" if unknown): the file defining
+    its class and the files it imports from the ``methods`` package or its plug-in's folder,
+    transitively (:func:`bench.source_hash.source_files`).
 
-    A ``file.py:Class`` spec hashes the file's bytes; a ``module:Class`` spec or a
-    registered method hashes the source file of the class's module. Helpers the class
-    imports from other files are not covered.
+    A ``file.py:Class`` spec starts from that file; a ``module:Class`` spec or a registered
+    method from the source file of the class's module.
     """
     target = ms.base.rpartition(":")[0] if ":" in ms.base else ""
     path: str | None = None
+    module: str | None = None
     if target.endswith(".py") or "/" in target or "\\" in target:
         path = str(Path(target).expanduser())
     else:
         try:
             cls = ms.cls()
-            module = sys.modules.get(cls.__module__)
-            path = getattr(module, "__file__", None)
+            module = cls.__module__
+            loaded = sys.modules.get(module)
+            path = getattr(loaded, "__file__", None)
             if path is None and target:
                 found = importlib.util.find_spec(target)
                 path = found.origin if found is not None else None
+                module = target
         except Exception:  # unknown source: the settings alone decide
             return ""
-    try:
-        return sha256_file(Path(path))[:16] if path else ""
-    except OSError:
+    if not path or not Path(path).is_file():
         return ""
+    return source_hash(source_files(Path(path), module))
 
 
 def run_hashes(specs: Iterable[RunSpec]) -> dict[str, tuple[str, str]]:

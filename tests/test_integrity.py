@@ -139,6 +139,21 @@ def test_editing_a_method_file_reruns_its_runs_on_resume(tmp_path, fake):
     assert len(fake) == 2
 
 
+def test_editing_a_helper_the_method_imports_reruns_its_runs_on_resume(tmp_path, fake, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    (tmp_path / "zero_helper.py").write_text("GAIN = 0.0\n")
+    (tmp_path / "unrelated.py").write_text("X = 1\n")
+    (tmp_path / "zero.py").write_text("import zero_helper  # noqa: F401\n" + ZERO)
+    assert call(_argv(tmp_path))[0] == 0
+    fake.clear()
+    (tmp_path / "unrelated.py").write_text("X = 2\n")  # not imported: the runs stay finished
+    assert call(_argv(tmp_path))[0] == 0
+    assert fake == []
+    (tmp_path / "zero_helper.py").write_text("GAIN = 1.0\n")
+    assert call(_argv(tmp_path))[0] == 0
+    assert len(fake) == 2
+
+
 def test_a_run_whose_trace_was_deleted_is_not_finished(tmp_path, fake):
     assert call(_argv(tmp_path))[0] == 0
     trace = sorted((tmp_path / "out" / "traces").glob("*.parquet"))[0]
