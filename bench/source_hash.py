@@ -29,9 +29,10 @@ Root = tuple[Path, frozenset[str] | None]
 """A folder and the top-level names importable from it (None: any name)."""
 
 
-def _module_file(name: str, roots: tuple[Root, ...]) -> tuple[Path, Path, bool] | None:
-    """``(file, its root folder, is a package)`` of the dotted module ``name``, or None when
-    it is not a module under one of ``roots``."""
+def _module_file(name: str, roots: tuple[Root, ...]) -> tuple[Path, Path, str] | None:
+    """``(file, its root folder, its package)`` of the dotted module ``name`` (the package
+    resolves the file's relative imports), or None when it is not a module under one of
+    ``roots``."""
     parts = name.split(".")
     if not all(p.isidentifier() for p in parts):
         return None
@@ -40,21 +41,21 @@ def _module_file(name: str, roots: tuple[Root, ...]) -> tuple[Path, Path, bool] 
             continue
         base = root.joinpath(*parts)
         if (base / "__init__.py").is_file():
-            return base / "__init__.py", root, True
+            return base / "__init__.py", root, name
         if base.with_suffix(".py").is_file():
-            return base.with_suffix(".py"), root, False
+            return base.with_suffix(".py"), root, name.rpartition(".")[0]
     return None
 
 
-def _imported_names(path: Path, package: str) -> set[str]:
+def _imported_names(path: Path, package: str) -> frozenset[str]:
     """Dotted names the file imports (``from a import b`` gives ``a`` and ``a.b``: b may be
     a submodule); ``package`` resolves relative imports. An unreadable or unparsable file
     imports nothing (its own bytes are still hashed)."""
     try:
         st = path.stat()
     except OSError:
-        return set()
-    return set(_parsed_imports(path, package, st.st_mtime_ns, st.st_size))
+        return frozenset()
+    return _parsed_imports(path, package, st.st_mtime_ns, st.st_size)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -84,13 +85,6 @@ def _parsed_imports(path: Path, package: str, mtime_ns: int, size: int) -> froze
     return frozenset(out)
 
 
-def _dotted(path: Path, root: Path, is_package: bool) -> str:
-    parts = list(path.relative_to(root).with_suffix("").parts)
-    if is_package:
-        parts = parts[:-1]  # .../pkg/__init__.py is the module "pkg"
-    return ".".join(parts)
-
-
 def source_files(class_file: Path, module: str | None = None) -> list[tuple[str, Path]]:
     """``(name relative to its root, file)`` of the method's source, the class's file first
     and the others sorted.
@@ -104,28 +98,26 @@ def source_files(class_file: Path, module: str | None = None) -> list[tuple[str,
     roots: list[Root] = [(PROJECT_ROOT, frozenset({METHODS_PACKAGE}))]
     if module is None:
         roots.append((class_file.parent, None))
-        first = (class_file, class_file.parent, False, "")
+        first = (class_file, class_file.parent, "")
     else:
         is_package = class_file.name == "__init__.py"
         depth = module.count(".") + (2 if is_package else 1)
         root = class_file.parents[depth - 1]
         if not class_file.is_relative_to(PROJECT_ROOT / METHODS_PACKAGE):
             roots.append((root, frozenset({module.partition(".")[0]})))
-        package = module if is_package else module.rpartition(".")[0]
-        first = (class_file, root, is_package, package)
+        first = (class_file, root, module if is_package else module.rpartition(".")[0])
+    where = tuple(roots)
     found: dict[Path, str] = {}
     todo = [first]
     while todo:
-        path, root, is_package, package = todo.pop()
+        path, root, package = todo.pop()
         if path in found:
             continue
         found[path] = path.relative_to(root).as_posix()
         for name in sorted(_imported_names(path, package)):
-            hit = _module_file(name, tuple(roots))
+            hit = _module_file(name, where)
             if hit is not None and hit[0] not in found:
-                dotted = _dotted(hit[0], hit[1], hit[2])
-                pkg = dotted if hit[2] else dotted.rpartition(".")[0]
-                todo.append((hit[0], hit[1], hit[2], pkg))
+                todo.append(hit)
     first_name = found.pop(class_file)
     rest = sorted(((name, path) for path, name in found.items()), key=lambda item: item[0])
     return [(first_name, class_file), *rest]
